@@ -54,7 +54,7 @@ test-notebooks: venv
 # The HTML is rebuilt (every notebook re-executed) only when something it is
 # made from changed: the chapters, the library they import, or the config.
 BOOK_HTML    := _build/html/index.html
-BOOK_SOURCES := $(wildcard book/*.ipynb book/*.md book/_static/*) $(wildcard lqrlib/*.py) \
+BOOK_SOURCES := $(wildcard book/*.ipynb book/*.md book/_static/*) $(wildcard lqrlib/*.py lqrlib/*/*.py lqrlib/data/*) \
                 _config.yml _toc.yml references.bib
 
 book: $(BOOK_HTML)

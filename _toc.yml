@@ -18,7 +18,13 @@ parts:
       - file: book/building
       - file: book/scaling
       - file: book/reruns
+  - caption: Beyond the paper
+    numbered: true
+    chapters:
+      - file: book/sampling
+      - file: book/accuracy
   - caption: Reference
     chapters:
+      - file: book/notation
       - file: book/api
       - file: book/bibliography

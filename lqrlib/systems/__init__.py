@@ -1,0 +1,52 @@
+"""Benchmark LQR problems used in the book.
+
+Every constructor returns an :class:`lqrlib.lqr.LQR` (float64) describing
+
+.. math::
+
+    x_{t+1} = A x_t + B u_t + w_t, \\qquad
+    J = \\mathbb{E} \\sum_t \\gamma^t (x_t^\\top Q x_t + u_t^\\top R u_t),
+
+with :math:`w_t` zero mean with covariance ``Sigma_w`` and :math:`x_0` zero
+mean with covariance ``Sigma0``.
+
+The problems are
+
+* :func:`scalar`: the paper's scalar example (``a = b = 1``, ``Q = R = 0.5``);
+* :func:`pendulum`: the inverted pendulum of the paper's Figure 1, as the
+  published reconstruction discretizes it;
+* :func:`random_system`: the reconstruction's random generator;
+* :func:`shear_building`: a 24-story seismic shear building (48 states) built
+  from first principles, our stand-in for the paper's Section 4.3 model;
+* :func:`load_slicot`: the SLICOT ``build`` benchmark read from a ``.mat``
+  file;
+* :func:`building`: picks between the last two.
+
+:func:`zoh` (zero-order-hold discretization) and :func:`shear_building_model`
+(the continuous building model) are exposed as well.
+
+One module per family: :mod:`~lqrlib.systems.classic` (scalar, pendulum),
+:mod:`~lqrlib.systems.random_family`, :mod:`~lqrlib.systems.shear` and
+:mod:`~lqrlib.systems.slicot`; everything public is re-exported here.
+"""
+
+from ._common import zoh
+from .classic import pendulum, scalar
+from .random_family import random_system, stable_random_system
+from .shear import BUILDING_UNITS, BuildingModel, shear_building, shear_building_model
+from .slicot import building, load_slicot, read_slicot
+
+__all__ = [
+    "BUILDING_UNITS",
+    "BuildingModel",
+    "building",
+    "load_slicot",
+    "pendulum",
+    "random_system",
+    "read_slicot",
+    "scalar",
+    "shear_building",
+    "shear_building_model",
+    "stable_random_system",
+    "zoh",
+]

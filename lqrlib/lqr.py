@@ -196,6 +196,26 @@ class LQR:
         """
         return self.at(K, method).cost
 
+    def cost_difference(self, K, K_new, method=None):
+        """``J(K_new) - J(K)``, computed accurately as one quantity (not as two rounded costs).
+
+        The discounted performance-difference identity (Fazel et al. 2018,
+        Lemma 10, in its undiscounted form): with ``D = K_new - K`` and
+        ``E``, ``G`` taken at ``K``,
+
+        ``J(K_new) - J(K) = tr(Sigma_new (D'E + E'D + D'G D))``,
+
+        ``Sigma_new`` being the state covariance (Eq 18) at ``K_new``. Its
+        rounding error is relative to the difference itself, whereas
+        ``cost(K_new) - cost(K)`` carries an error of order ``eps |J|``.
+
+        Raises
+        ------
+        NotStabilizingError
+            If ``K`` or ``K_new`` is not gamma-stabilizing.
+        """
+        return self.at(K, method).cost_difference(self.at(K_new, method))
+
     def residual(self, K, method=None):
         """The m x n matrix ``R K - gamma B' P Acl`` of Eq 16 (zero at K*)."""
         return self.at(K, method).E
@@ -290,6 +310,24 @@ class PolicyPoint:
         """``R + gamma B' P B`` (m x m), the curvature factor of Eq 19."""
         s = self.lqr
         return s.R + s.gamma * s.B.mT @ self.P @ s.B
+
+    def cost_difference(self, other):
+        """``J(other.K) - J(self.K)`` by the performance-difference identity.
+
+        ``tr(Sigma' (D'E + E'D + D'G D))`` with ``D = K' - K``, ``E`` and
+        ``G`` at this point and ``Sigma'`` the state covariance at ``other``
+        (a :class:`PolicyPoint` of the same system). Derivation: with
+        ``M = Q + K'^T R K' + gamma Acl'^T P Acl' - P`` (P at K), the cost of
+        following K' is ``J(K') = J(K) + tr(Sigma' M)``, and expanding
+        ``K' = K + D``, ``Acl' = Acl - B D`` in Eq 8 leaves
+        ``M = D'E + E'D + D'G D``.
+        """
+        if not isinstance(other, PolicyPoint) or other.lqr is not self.lqr:
+            raise LQRInputError("other must be a PolicyPoint of the same LQR (from lqr.at(K_new))")
+        D = other.K - self.K
+        DE = D.mT @ self.E
+        M = DE + DE.mT + D.mT @ self.G @ D
+        return (other.Sigma * M).sum()
 
     @cached_property
     def grad(self):

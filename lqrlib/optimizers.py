@@ -81,19 +81,20 @@ class Armijo:
     tries : int
         Number of trial steps before the search gives up.
     slack : float
-        Relative rounding allowance: a trial is also accepted when
-        ``J(K + a D) <= J(K) + c a <grad J, D> + slack |J(K)|``. Costs are
-        only known to a relative ``eps``, so without it the search stalls
-        once the predicted decrease falls below rounding (on the pendulum,
-        ``|J| ~ 1e6``, near ``|K - K*| ~ 1e-8``) although the steps still
-        improve K. The default, ``16 eps``, changes nothing above rounding
-        level; ``slack=0`` is the textbook (and the reconstruction's) test.
+        Relative allowance: a trial is also accepted when the decrease falls
+        short of the Armijo bound by at most ``slack |J(K)|``. The default,
+        0, is the textbook (and the reconstruction's) test. The search
+        decides on ``J(K + a D) - J(K)`` computed as one quantity by the
+        performance-difference identity (:meth:`lqrlib.PolicyPoint.cost_difference`),
+        accurate relative to the difference itself, so no allowance for the
+        rounding of two separate costs (``eps |J|``, about 2e-10 on the
+        pendulum) is needed; a positive ``slack`` only loosens the test.
     """
 
     c: float = 1e-4
     shrink: float = 0.5
     tries: int = 40
-    slack: float = 16 * 2.0**-52
+    slack: float = 0.0
 
     def __post_init__(self):
         if not 0 < self.c < 1:
@@ -278,8 +279,12 @@ def armijo_step(lqr, pt, D, initial, params=Armijo()):
     """Backtracking line search along ``D`` from the point ``pt``.
 
     Accepts the first trial step ``a = initial * shrink^i`` whose gain is
-    gamma-stabilizing and satisfies ``J(K + a D) <= J(K) + c a <grad J, D>``
-    (up to the rounding allowance ``params.slack``, see :class:`Armijo`).
+    gamma-stabilizing and satisfies ``J(K + a D) - J(K) <= c a <grad J, D>``
+    (plus ``params.slack |J(K)|``, 0 by default, see :class:`Armijo`). The
+    difference on the left is computed by the performance-difference
+    identity, not as two separately rounded costs: near K* the decrease is
+    below the rounding error of ``J`` itself, and comparing two costs would
+    accept steps that do not decrease J, or reject steps that do.
 
     Returns
     -------
@@ -290,11 +295,11 @@ def armijo_step(lqr, pt, D, initial, params=Armijo()):
     slope = float(pt.grad @ vec(D))
     if not slope < 0:
         return None, None
-    J0 = float(pt.cost)
+    allowance = params.slack * abs(float(pt.cost)) if params.slack else 0.0
     a = initial
     for _ in range(params.tries):
         new = _point_if_stabilizing(lqr, pt.K + a * D)
-        if new is not None and float(new.cost) <= J0 + params.c * a * slope + params.slack * abs(J0):
+        if new is not None and float(pt.cost_difference(new)) <= params.c * a * slope + allowance:
             return a, new
         a *= params.shrink
     return None, None

@@ -1,0 +1,152 @@
+"""The performance-difference identity behind the line search (issue 8).
+
+``J(K') - J(K) = tr(Sigma_K' (D'E + E'D + D'G D))`` is checked against two
+separately computed costs where they are accurate (steps of order one),
+against a Gauss-Legendre integral of the gradient along the segment where
+two costs are not (near K* on the pendulum), and against autograd.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from lqrlib import LQRInputError, NotStabilizingError, experiments, optimizers, systems
+from lqrlib.linalg import vec
+from lqrlib.response import closed_loop_response
+
+CASES = [(3, 2, 1), (5, 1, 4), (6, 3, 7), (8, 3, 11)]
+
+
+def _near_optimum(lqr, scale, seed):
+    gen = torch.Generator().manual_seed(seed)
+    K_star = lqr.optimal_gain()
+    for _ in range(100):
+        K = K_star + scale * torch.randn(lqr.m, lqr.n, generator=gen, dtype=lqr.dtype)
+        if lqr.is_stabilizing(K):
+            return K, gen
+    raise AssertionError("no stabilizing draw")
+
+
+def _integral_of_gradient(lqr, K, K_new, nodes=16):
+    """``J(K_new) - J(K)`` as the integral of <grad J, D> along the segment (Gauss-Legendre)."""
+    s, wts = np.polynomial.legendre.leggauss(nodes)
+    D = K_new - K
+    total = 0.0
+    for si, wi in zip(s, wts):
+        total += wi / 2 * float(lqr.grad(K + (si + 1) / 2 * D) @ vec(D))
+    return total
+
+
+@pytest.mark.parametrize("n,m,seed", CASES)
+def test_identity_matches_two_costs_for_large_steps(n, m, seed):
+    lqr = systems.random_system(n, m, seed)
+    K, gen = _near_optimum(lqr, 0.05, seed)
+    for _ in range(3):
+        K_new = K + 0.02 * torch.randn(m, n, generator=gen, dtype=lqr.dtype)
+        if not lqr.is_stabilizing(K_new):
+            continue
+        two = float(lqr.cost(K_new) - lqr.cost(K))
+        one = float(lqr.cost_difference(K, K_new))
+        # two rounded costs carry an absolute error of order eps |J|
+        bound = 1e-12 * abs(float(lqr.cost(K))) + 1e-10 * abs(two)
+        assert abs(one - two) <= bound
+
+
+@pytest.mark.parametrize("n,m,seed", CASES)
+def test_identity_matches_integral_of_gradient(n, m, seed):
+    lqr = systems.random_system(n, m, seed)
+    K, gen = _near_optimum(lqr, 0.05, seed + 100)
+    K_new = K + 1e-3 * torch.randn(m, n, generator=gen, dtype=lqr.dtype)
+    ref = _integral_of_gradient(lqr, K, K_new)
+    assert abs(float(lqr.cost_difference(K, K_new)) - ref) <= 1e-9 * abs(ref)
+
+
+def test_identity_resolves_decreases_below_the_rounding_of_the_cost():
+    # Near K* on the pendulum |J| ~ 9e5: a decrease of ~1e-13 is far below
+    # eps |J| ~ 2e-10, so two separate costs cannot see it; the identity can.
+    lqr = systems.pendulum()
+    K_star = lqr.optimal_gain()
+    K = K_star + 1e-6 * torch.tensor([[0.6, 0.8]], dtype=torch.float64)
+    D = -lqr.grad(K).reshape(1, 2)
+    K_new = K + 1e-8 * D
+    ref = _integral_of_gradient(lqr, K, K_new)
+    eps_J = torch.finfo(torch.float64).eps * float(lqr.cost(K))
+    assert abs(ref) < 1e-2 * eps_J  # the premise: the change is below the cost's rounding
+    got = float(lqr.cost_difference(K, K_new))
+    assert got < 0
+    assert abs(got - ref) <= 1e-6 * abs(ref)
+
+
+def test_identity_agrees_with_autograd():
+    lqr = systems.random_system(4, 2, 3)
+    K, gen = _near_optimum(lqr, 0.1, 3)
+    K_new = (K + 0.01 * torch.randn(2, 4, generator=gen, dtype=lqr.dtype)).requires_grad_(True)
+    diff = lqr.cost_difference(K, K_new)
+    (g,) = torch.autograd.grad(diff, K_new)
+    # d/dK' [J(K') - J(K)] = grad J(K')
+    expected = lqr.grad(K_new.detach())
+    assert torch.allclose(vec(g), expected, rtol=1e-9, atol=1e-12 * float(expected.abs().max()))
+    # and the slope at D = 0 is <grad J(K), D>
+    D = torch.randn(2, 4, generator=gen, dtype=lqr.dtype)
+    t = torch.zeros((), dtype=lqr.dtype, requires_grad=True)
+    (slope,) = torch.autograd.grad(lqr.cost_difference(K, K + t * D), t)
+    assert abs(float(slope) - float(lqr.grad(K) @ vec(D))) <= 1e-9 * abs(float(lqr.grad(K) @ vec(D)))
+
+
+def test_identity_is_zero_at_the_same_gain():
+    lqr = systems.random_system(3, 2, 1)
+    K, _ = _near_optimum(lqr, 0.1, 1)
+    assert float(lqr.cost_difference(K, K)) == 0.0
+
+
+def test_identity_refuses_bad_points():
+    lqr = systems.random_system(3, 2, 1)
+    K, _ = _near_optimum(lqr, 0.1, 1)
+    with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
+        lqr.cost_difference(K, K + 1e3)
+    other = systems.random_system(3, 2, 2)
+    with pytest.raises(LQRInputError, match="same LQR"):
+        lqr.at(K).cost_difference(other.at(other.optimal_gain()))
+
+
+def test_textbook_armijo_accepts_only_true_decreases():
+    # every accepted step of the pendulum gradient run decreases J by the Armijo
+    # amount, checked by the independent integral of the gradient
+    lqr = systems.pendulum()
+    K_star = lqr.optimal_gain()
+    K0 = experiments.draw_starts(lqr, K_star, 1, 0.5, 3)[0]
+    h = optimizers.run(lqr, K0, "gradient", K_star=K_star, tol=1e-7, max_iter=3000)
+    for k in range(h.iterations - 5, h.iterations):
+        K, K_new = h.gains[k], h.gains[k + 1]
+        slope = -float(lqr.grad(K).norm() ** 2)
+        assert _integral_of_gradient(lqr, K, K_new) <= 0.5e-4 * h.step[k] * slope
+
+
+def test_closed_loop_response_matches_powers():
+    lqr = systems.pendulum()
+    K = lqr.optimal_gain()
+    x0 = torch.tensor([0.1, 0.0], dtype=torch.float64)
+    xs, us = closed_loop_response(lqr, K, x0, 30)
+    Acl = lqr.closed_loop(K)
+    assert torch.allclose(xs[30], torch.linalg.matrix_power(Acl, 30) @ x0, rtol=1e-12, atol=1e-15)
+    assert torch.allclose(us[0], -K @ x0)
+    assert xs.shape == (31, 2) and us.shape == (30, 1)
+    w = torch.zeros(30, 2, dtype=torch.float64)
+    w[0, 1] = 1.0
+    xs_w, _ = closed_loop_response(lqr, K, torch.zeros(2, dtype=torch.float64), 30, w=w)
+    assert torch.allclose(xs_w[5], torch.linalg.matrix_power(Acl, 4) @ w[0], rtol=1e-12, atol=1e-15)
+
+
+def test_closed_loop_response_validates():
+    lqr = systems.pendulum()
+    K = lqr.optimal_gain()
+    with pytest.raises(LQRInputError, match="x0 must have shape"):
+        closed_loop_response(lqr, K, [1.0, 2.0, 3.0], 5)
+    with pytest.raises(LQRInputError, match="steps must be"):
+        closed_loop_response(lqr, K, [1.0, 0.0], 0)
+    with pytest.raises(LQRInputError, match="w must have shape"):
+        closed_loop_response(lqr, K, [1.0, 0.0], 5, w=torch.zeros(4, 2))
+    with pytest.raises(LQRInputError, match="NaN or inf"):
+        closed_loop_response(lqr, K, [float("nan"), 0.0], 5)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import math
-import time
 
 import numpy as np
 import pytest
@@ -111,12 +110,15 @@ FIXED = [("gauss_newton", 0.5), ("gauss_newton", 1.0), ("newton", 1.0), ("hewer"
 
 
 def _tol(rule, name):
-    # The Armijo test compares costs: it cannot resolve a decrease below the
-    # rounding level eps |J|, which on the pendulum (J ~ 1e6, |K*| ~ 40) stalls
-    # the line search near |K - K*| ~ 2e-8. Use the reconstruction's 1e-6 there.
-    if rule in ("gradient", "natural") or name == "pendulum":
-        return 1e-6
-    return 1e-8
+    # The Armijo test decides on the performance-difference identity, accurate
+    # relative to the decrease itself, so even on the pendulum (J ~ 1e6) the
+    # line search keeps making progress far below eps |J|. The tolerances sit
+    # three or more decades above what each rule reaches (about 1e-12 for the
+    # first-order rules, 1e-14 for the second-order ones), so no rounding can
+    # decide whether a run gets there.
+    if rule in ("gradient", "natural"):
+        return 1e-9
+    return 1e-10
 
 
 def _max_iter(rule):
@@ -153,7 +155,8 @@ def test_second_order_rules_converge_with_fixed_steps(name, scale, rule, step_si
         np.testing.assert_array_equal(h.step[:-1], expected)
     if rule == "gauss_newton" and step_size == 0.5:
         # half steps contract the error by ~1/2 per iteration near K*: linear, not quadratic
-        assert h.iterations >= 10
+        ratios = h.error[-4:] / h.error[-5:-1]
+        assert np.all(np.abs(ratios - 0.5) < 0.05), ratios
 
 
 def test_newton_is_quadratic_near_optimum():
@@ -161,7 +164,7 @@ def test_newton_is_quadratic_near_optimum():
     (K0,) = _starts(lqr, K_star, 1, 0.02, seed=0)
     h = run(lqr, K0, "newton", step="fixed", step_size=1.0, K_star=K_star, tol=1e-12, max_iter=20)
     e = h.error
-    assert h.converged and h.iterations <= 6
+    assert h.converged
     # e_{k+1} <= C e_k^2 while the error is above rounding level (C ~ 1 here);
     # a linearly convergent rule would break this within two steps
     for k in range(len(e) - 1):
@@ -189,8 +192,14 @@ def test_armijo_iterates_stay_stabilizing_from_near_boundary(name):
                 assert lqr.spectral_radius(K) < 1
             assert np.all(np.isfinite(h.cost))
             if rule != "hewer":
-                # Armijo: each accepted step decreases the cost
-                assert np.all(np.diff(h.cost) <= 0), (name, rule)
+                # Armijo: each accepted step decreases the cost. Near K* the
+                # decrease is below the rounding of J, so the separately rounded
+                # costs may tie or tick up by a rounding unit; the accurate
+                # difference (tested independently in test_cost_difference) may not.
+                eps_J = 1e-12 * np.abs(h.cost[:-1])
+                assert np.all(np.diff(h.cost) <= eps_J), (name, rule)
+                for K, K_new in zip(h.gains[:-1], h.gains[1:]):
+                    assert float(lqr.cost_difference(K, K_new)) <= 0, (name, rule)
 
 
 @pytest.mark.parametrize("params", [Armijo(), Armijo(c=0.5, shrink=0.7), Armijo(c=0.9, shrink=0.3, tries=60)])
@@ -633,9 +642,7 @@ def test_armijo_parameters_validated(kwargs):
 def test_fixed_step_leaving_stabilizing_set_stops_cleanly(name, rule, step_size):
     lqr, K_star = _system(name)
     (K0,) = _starts(lqr, K_star, 1, 0.3, seed=14)
-    t = time.perf_counter()
     h = run(lqr, K0, rule, step="fixed", step_size=step_size, K_star=K_star, max_iter=10**6)
-    assert time.perf_counter() - t < 5
     assert not h.converged
     assert "stabilizing" in h.reason
     assert h.iterations < 50

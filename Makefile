@@ -4,6 +4,8 @@
 #   make test    library tests, then every notebook under book/ with nbval
 #   make book    execute every notebook and build the HTML (fails on any
 #                warning and on any cell error)
+#   make check-html   load every built page in headless Chromium (after make book)
+#   make robust  the robustness test at full size (CI runs a documented subset)
 #   make lab     open the notebooks in Jupyter
 #   make clean   remove build outputs (keeps .venv); `make distclean` also .venv
 
@@ -31,7 +33,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # kernels' inline backend and silently drop every figure from the book.
 unexport MPLBACKEND
 
-.PHONY: all venv test test-lib test-notebooks book lab clean distclean
+.PHONY: all venv test test-lib test-notebooks book check-html robust lab clean distclean
 
 all: test book
 
@@ -45,8 +47,17 @@ $(STAMP): requirements.txt pyproject.toml
 
 test: test-lib test-notebooks
 
+# tests/test_html.py needs the built book: `make check-html` runs it.
 test-lib: venv
-	$(PY) -m pytest tests/
+	$(PY) -m pytest tests/ --ignore=tests/test_html.py
+
+# Every page of _build/html in headless Chromium (skips, saying why, without one).
+check-html: book
+	$(PY) -m pytest -p no:cacheprovider -rs tests/test_html.py
+
+# The robustness test with every perturbation and thread count (slower).
+robust: venv
+	LQR_ROBUST_FULL=1 $(PY) -m pytest -p no:cacheprovider tests/test_robustness.py
 
 test-notebooks: venv
 	$(PY) -m pytest -p no:cacheprovider $(NBVAL_FLAGS) book/
@@ -54,14 +65,18 @@ test-notebooks: venv
 # The HTML is rebuilt (every notebook re-executed) only when something it is
 # made from changed: the chapters, the library they import, or the config.
 BOOK_HTML    := _build/html/index.html
-BOOK_SOURCES := $(wildcard book/*.ipynb book/*.md book/_static/*) $(wildcard lqrlib/*.py lqrlib/*/*.py lqrlib/data/*) \
+BOOK_SOURCES := $(wildcard book/*.ipynb book/*.md book/_static/* book/_ext/*.py) $(wildcard lqrlib/*.py lqrlib/*/*.py lqrlib/data/*) \
                 _config.yml _toc.yml references.bib
 
 book: $(BOOK_HTML)
 	@echo "The book: file://$(CURDIR)/$(BOOK_HTML)"
 
+# A failure prints which notebook and cell failed and where its traceback is
+# (book/_ext/report_failures.py reads the log); the full log is _build/book.log.
 $(BOOK_HTML): $(STAMP) $(BOOK_SOURCES)
-	$(VENV)/bin/jupyter-book build . $(JB_FLAGS) || { rm -f $@; exit 1; }
+	@mkdir -p _build && rm -rf _build/html/reports
+	@set -o pipefail; $(VENV)/bin/jupyter-book build . $(JB_FLAGS) 2>&1 | tee _build/book.log \
+	  || { $(PY) book/_ext/report_failures.py _build/book.log; rm -f $@; exit 1; }
 	@touch $@
 
 # Extra flags for `make lab`, e.g. make lab LAB_FLAGS=--no-browser

@@ -21,14 +21,16 @@ exclude_patterns:
   - README.md
   - "**.ipynb_checkpoints"
   - "**/.ipynb_checkpoints"
+  - book/_ext
 
 execute:
   # Every build runs every notebook from scratch: a figure in the book is
   # always what the code in the book produces today.
   execute_notebooks: force
   timeout: 300            # seconds per cell
-  allow_errors: false     # a cell that raises stops the notebook ...
-  raise_on_error: true    # ... and fails the build (nb_execution_raise_on_error)
+  allow_errors: false     # a cell that raises stops its notebook; myst-nb then
+  raise_on_error: false   # logs a warning naming it and its report (not a Sphinx
+                          # crash), and -W fails the build: see book/_ext/report_failures.py
   show_tb: true           # print the traceback in the build log
   run_in_temp: false      # cwd is the notebook's folder (book/)
   stderr_output: show
@@ -82,7 +84,18 @@ sphinx:
     # Bundles MathJax 3 and points mathjax_path at the local copy in
     # _static/mathjax, so math renders with no CDN.
     - sphinx-mathjax-offline
+  # book/_ext/offline_html.py: drops sphinx-thebe's scripts (thebe is off),
+  # whose duplicated inline `const THEBE_JS_URL` is a console error on every page.
+  local_extensions:
+    offline_html: book/_ext/
   config:
+    html_theme_options:
+      # pydata-sphinx-theme 0.17 adds a search button to a top header that
+      # sphinx-book-theme does not expect; the sidebar has one already.
+      navbar_persistent: []
+    html_context:
+      # An empty default mode logs "Got invalid theme mode" on a first visit.
+      default_mode: light
     numfig: true
     math_numfig: true
     math_eqref_format: "({number})"

@@ -181,7 +181,11 @@ def test_config_fails_on_cell_errors():
     cfg = yaml.safe_load((ROOT / "_config.yml").read_text(encoding="utf-8"))
     execute = cfg["execute"]
     assert execute["allow_errors"] is False
-    assert execute.get("raise_on_error") is True
+    # A failing cell is a myst-nb warning naming the notebook and its report
+    # (not a Sphinx crash); the build must then fail on warnings.
+    assert execute.get("raise_on_error") is False
+    makefile = (ROOT / "Makefile").read_text(encoding="utf-8")
+    assert re.search(r"^JB_FLAGS\s*:=.*(?<!\S)-W(?!\S)", makefile, re.M), "make book must build with -W"
     assert execute["execute_notebooks"] in ("force", "cache")
     assert cfg["only_build_toc_files"] is True
     assert "sphinx-mathjax-offline" in cfg["sphinx"]["extra_extensions"]

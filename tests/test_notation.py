@@ -1,0 +1,156 @@
+"""Hygiene test: every chapter follows the notation page (book/notation.md).
+
+Scans the markdown and code cells of every notebook under book/ (without
+executing them) and fails when a chapter uses a symbol that the notation page
+reserves for something else, where that can be decided mechanically. Each rule
+has a pattern for markdown (MyST text and math) and/or for code, the spelling
+the notation page prescribes instead, and examples it must and must not match
+(checked by `test_rules_catch_their_examples`, so a rule cannot silently stop
+matching).
+
+Decisions, documented on the notation page:
+- `sigma0` may appear in code only as the keyword argument `sigma0=` of
+  `systems.scalar` (the library's name for the scalar initial variance); the
+  math is always $\\Sigma_0$.
+- `\\kappa` is a condition number only; a subscripted pair (`\\kappa_{pq}`) or
+  a Hadamard product with it is a kernel, which is $\\Omega$.
+- `V` is a direction only; `V^{-1}`, `V^{-\\top}`, `V\\operatorname{diag}` and
+  `cond(V)` are the tell-tale signs of an eigenvector matrix, which is $U$.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import nbformat
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BOOK = ROOT / "book"
+NOTATION = BOOK / "notation.md"
+SKIP_PARTS = {"_build", ".ipynb_checkpoints", "jupyter_execute", ".jupyter_cache"}
+
+
+@dataclass(frozen=True)
+class Rule:
+    name: str
+    use_instead: str  # the spelling the notation page prescribes (must appear there)
+    markdown: str | None = None  # regex applied to markdown cells
+    code: str | None = None  # regex applied to code cells
+    bad: tuple = field(default=())  # (cell_type, text) that must be flagged
+    good: tuple = field(default=())  # (cell_type, text) that must pass
+
+
+RULES = (
+    Rule(
+        "initial covariance spelled S_0",
+        r"\Sigma_0",
+        markdown=r"(?<![A-Za-z\\])S_\{?0\}?",
+        code=r"\bS0\b",
+        bad=(("markdown", r"covariance $S_0$"), ("markdown", r"$S_{0} = I$"), ("code", "S0 = lqr.Sigma0")),
+        good=(("markdown", r"$\Sigma_0$ and $S_1$"), ("code", "lqr.Sigma0"), ("markdown", r"$\mathcal{S}_0$")),
+    ),
+    Rule(
+        "initial covariance spelled sigma_0",
+        r"\Sigma_0",
+        markdown=r"\\sigma_\{?0\}?|\$\s*\\sigma0",
+        code=r"\bsigma0\b(?!\s*=[^=])|\bsigma0\s*==",
+        bad=(("markdown", r"$\sigma_0 = 1$"), ("code", "x = sigma0 * 2"), ("code", "print(sigma0)")),
+        good=(("code", "systems.scalar(sigma0=2.0)"), ("markdown", r"$\sigma_w$, $\Sigma_0$"),
+              ("markdown", "`systems.scalar(sigma0=...)`")),
+    ),
+    Rule(
+        "commutation matrix spelled K_mn",
+        r"C_{mn}",
+        markdown=r"K_\{?(mn|nm|11|m\s*n)\}?(?![A-Za-z])",
+        code=r"\bK_(mn|nm)\b",
+        bad=(("markdown", r"$K_{mn}$"), ("markdown", r"matrix $K_{11}$ is 1"), ("code", "K_mn = commutation(m, n)")),
+        good=(("markdown", r"$C_{mn}$, $K_\star$, $K_{ij}$"), ("code", "C_mn = commutation(m, n)")),
+    ),
+    Rule(
+        "K_s (a stiffness matrix) next to the gain K",
+        r"\mathcal{S}",
+        markdown=r"K_\{?s\}?(?![A-Za-z])",
+        bad=(("markdown", r"$K_s q$"), ("markdown", r"$K_{s}\phi$")),
+        good=(("markdown", r"$K_\star$ and $K_{\text{st}}$ ... $K^\star$"), ("markdown", r"$\mathcal{S} q$")),
+    ),
+    Rule(
+        "kappa used as a Stein kernel",
+        r"\Omega",
+        markdown=r"\\kappa_\{?[a-z]{2}\}?|\\kappa\s*\\circ|\\circ\s*\\kappa",
+        bad=(("markdown", r"$\kappa_{pq} = 1/(1 - \gamma\lambda_p\lambda_q)$"), ("markdown", r"$\kappa\circ X$")),
+        good=(("markdown", r"$\kappa(H) = 10^3$, $\kappa = \mu_1/\mu_2$"), ("markdown", r"$\Omega\circ X$")),
+    ),
+    Rule(
+        "V used as an eigenvector matrix",
+        r"U \operatorname{diag}(\lambda) U^{-1}",
+        markdown=r"(?<![A-Za-z\\])V\s*\^\{?-(1|\\top)|(?<![A-Za-z\\])V\s*\\operatorname\{diag\}|cond\}?\s*\(V\)",
+        bad=(("markdown", r"$A_K = V\operatorname{diag}(\lambda)V^{-1}$"), ("markdown", r"$X = V^{-\top} Y$"),
+             ("markdown", r"$\operatorname{cond}(V)$")),
+        good=(("markdown", r"direction $V$, $V^\top E$, $U^{-1}$"), ("markdown", r"$\operatorname{cond}(U)$")),
+    ),
+    Rule(
+        "residual written with the paper's letter S",
+        r"RK - \gamma B^\top P A_K",
+        markdown=r"(?<![A-Za-z\\])S\s*=\s*R\s*K|(?<![A-Za-z\\])S\^\\top\s*\\otimes",
+        bad=(("markdown", r"$S = RK - \gamma B^\top P A_K$"), ("markdown", r"$(S^\top\otimes I_n)$")),
+        good=(("markdown", r"the paper calls it $S$"), ("markdown", r"$(E^\top\otimes I_n)$")),
+    ),
+)
+
+
+def _notebooks() -> list[Path]:
+    return sorted(
+        p for p in BOOK.rglob("*.ipynb") if not SKIP_PARTS.intersection(p.relative_to(ROOT).parts)
+    )
+
+
+def _violations(cell_type: str, text: str, rules=RULES) -> list[tuple[str, str]]:
+    found = []
+    for rule in rules:
+        pattern = rule.markdown if cell_type == "markdown" else rule.code
+        if pattern is None:
+            continue
+        for line in text.splitlines():
+            if re.search(pattern, line):
+                found.append((rule.name, line.strip()))
+    return found
+
+
+NOTEBOOKS = _notebooks()
+
+
+def test_there_are_notebooks():
+    assert NOTEBOOKS
+
+
+@pytest.mark.parametrize("rule", RULES, ids=[r.name for r in RULES])
+def test_rules_catch_their_examples(rule):
+    assert rule.bad and rule.good, rule.name
+    for cell_type, text in rule.bad:
+        assert _violations(cell_type, text, [rule]), (rule.name, "missed", text)
+    for cell_type, text in rule.good:
+        assert not _violations(cell_type, text, [rule]), (rule.name, "false positive", text)
+
+
+def test_notation_page_is_a_table_with_every_prescribed_symbol():
+    page = NOTATION.read_text(encoding="utf-8")
+    assert "| symbol |" in page and "| shape |" in page, "the notation page must be a table"
+    for rule in RULES:
+        assert rule.use_instead in page, (rule.name, rule.use_instead)
+    for code_name in ("Sigma0", "Sigma_w", "Sigma_eff", "Acl", "K_star", "commutation"):
+        assert f"`{code_name}" in page, code_name
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[str(p.relative_to(ROOT)) for p in NOTEBOOKS])
+def test_chapter_follows_the_notation(path):
+    nb = nbformat.read(path, as_version=4)
+    problems = []
+    for index, cell in enumerate(nb.cells):
+        if cell.cell_type not in ("markdown", "code"):
+            continue
+        for name, line in _violations(cell.cell_type, cell.source):
+            problems.append(f"cell {index} ({cell.cell_type}): {name}: {line[:120]}")
+    assert not problems, f"{path.relative_to(ROOT)} breaks book/notation.md:\n" + "\n".join(problems)

@@ -1,0 +1,134 @@
+"""Rollout throughput of lqrlib.sampling, and one zeroth-order gradient at polgrad-multinoise's size.
+
+    python bench/rollouts.py            # full run (about a minute on 2 cores)
+    python bench/rollouts.py --quick    # smoke run (a few seconds)
+
+Prints
+  1. state transitions per second of batched rollouts (lqrlib.sampling.rollout,
+     horizon 20, float64, CPU) for n = 2, 4, 48 (m = 1) at batch sizes 1e3 .. 1e6;
+     batches with N n > 2^24 entries per state tensor (128 MiB) are skipped;
+  2. the time of one two-point zeroth-order gradient estimate from 10^6 rollouts
+     of 20 steps at n = 2, m = 1 (the double integrator), the setting of
+     TSummersLab/polgrad-multinoise, next to a plain per-rollout Python loop
+     (numpy, one rollout at a time) timed on a subset of rollouts and
+     extrapolated linearly to 10^6 (said so in the output), and their ratio.
+Timings are medians of a few repeats on a shared machine: compare the ratios.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if _ROOT not in sys.path:
+    sys.path.insert(0, _ROOT)
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from lqrlib import sampling, systems  # noqa: E402
+
+HORIZON = 20
+MAX_ENTRIES = 2**24
+
+
+def _median_time(fn, repeats):
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return statistics.median(ts)
+
+
+def _system(n):
+    if n == 2:
+        return systems.double_integrator()
+    return systems.stable_random_system(n, 1, seed=n)
+
+
+def throughput(sizes, batches, repeats):
+    print(f"1. batched rollouts, horizon {HORIZON}, float64, torch threads = {torch.get_num_threads()}")
+    print(f"{'n':>4} {'batch':>9} {'seconds':>9} {'transitions/s':>14}")
+    for n in sizes:
+        lqr = _system(n)
+        K = torch.zeros(1, n, dtype=torch.float64)
+        for N in batches:
+            if N * n > MAX_ENTRIES:
+                print(f"{n:>4} {N:>9} {'skipped (memory cap 2^24 entries)':>24}")
+                continue
+            gen = torch.Generator().manual_seed(0)
+            t = _median_time(lambda: sampling.rollout(lqr, K, N, HORIZON, gen), repeats)
+            print(f"{n:>4} {N:>9} {t:>9.4f} {N * HORIZON / t:>14.3e}")
+
+
+def _loop_zeroth_order(lqr, K, n_dir, radius, rng):
+    """polgrad-multinoise style: one rollout at a time in Python/numpy (two-point)."""
+    A, B, Q, R = (t.numpy() for t in (lqr.A, lqr.B, lqr.Q, lqr.R))
+    L0 = np.linalg.cholesky(lqr.Sigma0.numpy())
+    Lw = np.linalg.cholesky(lqr.Sigma_w.numpy())
+    K = K.numpy()
+    g = np.zeros(K.size)
+    d = K.size
+    for _ in range(n_dir):
+        U = rng.standard_normal(K.shape)
+        U *= radius / np.linalg.norm(U)
+        x0 = L0 @ rng.standard_normal(2)
+        ws = [Lw @ rng.standard_normal(2) for _ in range(HORIZON)]
+        J = []
+        for Kp in (K + U, K - U):
+            x, ret, disc = x0, 0.0, 1.0
+            for t in range(HORIZON):
+                u = -Kp @ x
+                ret += disc * (x @ Q @ x + u @ R @ u)
+                x = A @ x + B @ u + ws[t]
+                disc *= lqr.gamma
+            J.append(ret)
+        g += (J[0] - J[1]) * U.reshape(-1, order="F")
+    return d / (2 * radius**2) * g / n_dir
+
+
+def zeroth_order(rollouts, loop_rollouts, repeats):
+    lqr = systems.double_integrator()
+    K = torch.tensor([[0.2, 0.8]], dtype=torch.float64)
+    print(f"\n2. one two-point zeroth-order gradient from {rollouts:.0e} rollouts of {HORIZON} steps, n = 2, m = 1")
+    gen = torch.Generator().manual_seed(1)
+    est = None
+
+    def batched():
+        nonlocal est
+        est = sampling.zeroth_order_gradient(lqr, K, rollouts // 2, 0.05, HORIZON, gen)
+
+    t_b = _median_time(batched, repeats)
+    rng = np.random.default_rng(0)
+    t0 = time.perf_counter()
+    g_loop = _loop_zeroth_order(lqr, K, loop_rollouts // 2, 0.05, rng)
+    t_l = (time.perf_counter() - t0) * rollouts / loop_rollouts
+    print(f"   lqrlib.sampling (batched): {t_b:8.3f} s  ({est.rollouts} rollouts, {est.transitions} transitions)")
+    print(f"   per-rollout Python loop:   {t_l:8.3f} s  (EXTRAPOLATED from {loop_rollouts} rollouts)")
+    print(f"   ratio loop / batched:      {t_l / t_b:8.1f}")
+    print(f"   target < 10 s: {'PASS' if t_b < 10 else 'FAIL'}")
+    g = lqr.grad(K)
+    print(f"   relative error vs lqr.grad: batched {float(torch.linalg.norm(est.value - g) / torch.linalg.norm(g)):.3g}"
+          f" (truncation at T = {HORIZON} biases it), loop ({loop_rollouts} rollouts)"
+          f" {float(np.linalg.norm(g_loop - g.numpy()) / np.linalg.norm(g.numpy())):.3g}")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
+    a = p.parse_args(argv)
+    if a.quick:
+        throughput((2, 48), (1000, 10000), 1)
+        zeroth_order(20000, 400, 1)
+    else:
+        throughput((2, 4, 48), (1000, 10000, 100000, 1000000), 3)
+        zeroth_order(1000000, 4000, 3)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""Zeroth-order (derivative-free) gradient estimates by smoothing on a sphere.
+
+With ``U`` uniform on the sphere of radius ``r`` in ``R^d`` (``d = m n``) and
+``J_r(K) = E_{V in ball(r)} J(K + V)`` the ball-smoothed cost,
+
+.. math::
+
+    \\nabla J_r(K) = \\frac{d}{r^2}\\, \\mathbb{E}_U [J(K + U)\\, U]
+                  = \\frac{d}{2 r^2}\\, \\mathbb{E}_U [(J(K + U) - J(K - U))\\, U]
+
+(Flaxman et al. 2005; Fazel et al. 2018 for the LQR; the two-point form is
+Malik et al. 2019). Each ``J`` is replaced by one truncated rollout; the
+two-point form uses the same initial state and noises for ``K + U`` and
+``K - U`` (common random numbers), which removes most of the variance.
+
+Bias: ``E[estimate] = grad J_{r,T}``, the smoothed gradient of the truncated
+cost. Smoothing bias ``grad J_r - grad J = E_V[grad J(K+V) - grad J(K) - H V]``
+is ``O(r^2)`` (the Hessian term averages out by symmetry):
+``|grad J_r - grad J| <= (r^2 / 2) sup_{ball(r)} |D^3 J|``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from ..linalg import unvec
+from ._common import Estimate, as_generator, check_count, check_gain, check_horizon, check_noise, check_radius
+from .rollouts import simulate
+
+__all__ = ["zeroth_order_gradient", "sphere_directions"]
+
+
+def sphere_directions(count, d, radius, generator, dtype=torch.float64, device="cpu"):
+    """``count`` directions uniform on the sphere of radius ``radius`` in ``R^d``, shape (count, d)."""
+    U = torch.randn((count, d), generator=generator, dtype=dtype, device=device)
+    return radius * U / torch.linalg.vector_norm(U, dim=-1, keepdim=True)
+
+
+def zeroth_order_gradient(lqr, K, n_directions, radius, horizon, generator, two_point=True,
+                          noise="gaussian", dof=5):
+    """Estimate ``grad J(K)`` (Eq 16, as vec) from rollouts at randomly perturbed gains.
+
+    Parameters
+    ----------
+    lqr : LQR
+    K : array_like, shape (m, n), or torch.Tensor (S, m, n)
+        A gamma-stabilizing gain, or a batch of ``S`` gains estimated
+        independently in one batched simulation. The perturbed gains
+        ``K +- U`` are simulated as they are (choose ``radius`` small enough
+        for them to stabilize; Fazel et al. 2018).
+    n_directions : int
+        Number of random directions ``U`` per gain.
+    radius : float
+        Smoothing radius ``r > 0``.
+    horizon : int
+        Rollout length ``T``.
+    generator : torch.Generator or int
+    two_point : bool
+        Two-point (``J(K+U) - J(K-U)``, two rollouts per direction) or one-point
+        (``J(K+U)``, one rollout per direction) smoothing.
+    noise, dof
+        Noise law (see :func:`lqrlib.sampling.rollout`).
+
+    Returns
+    -------
+    Estimate
+        ``value`` of shape ``(m n,)`` (or ``(S, m n)``); ``rollouts`` and
+        ``transitions`` count all gains of the batch.
+
+    Raises
+    ------
+    LQRInputError
+        Non-stabilizing ``K``, ``n_directions`` or ``horizon`` not positive
+        ints, ``radius <= 0``.
+    """
+    K = check_gain(lqr, K)
+    n_directions = check_count(n_directions, "n_directions")
+    radius = check_radius(radius)
+    horizon = check_horizon(horizon)
+    noise, dof = check_noise(noise, dof)
+    gen = as_generator(generator, lqr.device)
+    batched = K.dim() == 3
+    Ks = K if batched else K[None]
+    S, m, n = Ks.shape
+    d = m * n
+    U = sphere_directions(S * n_directions, d, radius, gen, lqr.dtype, lqr.device)
+    Um = unvec(U, m, n).reshape(S, n_directions, m, n)
+    plus = (Ks[:, None] + Um).reshape(-1, m, n)
+    N = S * n_directions
+    if two_point:
+        minus = (Ks[:, None] - Um).reshape(-1, m, n)
+        r = simulate(lqr, torch.cat([plus, minus]), N, horizon, gen, noise=noise, dof=dof, repeat=2)
+        diff = (r.returns[:N] - r.returns[N:]).reshape(S, n_directions, 1)
+        g = d / (2 * radius**2) * (diff * U.reshape(S, n_directions, d)).mean(1)
+        rollouts = 2 * N
+    else:
+        r = simulate(lqr, plus, N, horizon, gen, noise=noise, dof=dof)
+        J = r.returns.reshape(S, n_directions, 1)
+        g = d / radius**2 * (J * U.reshape(S, n_directions, d)).mean(1)
+        rollouts = N
+    return Estimate(g if batched else g[0], rollouts, rollouts * horizon)

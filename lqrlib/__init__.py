@@ -4,9 +4,23 @@ Closed forms of the policy gradient, the Gauss-Newton matrix and the exact
 Hessian of Valaei, Bahari Kordabad and Soudjani (2026), in two
 implementations (the paper's Kronecker forms and O(n^3) structured solves),
 with the optimizers, test systems and experiment protocols of the book.
+
+Accuracy contract: every returned value has a relative error below 1e-6 in
+float64 (1e-2 in float32), or lqrlib emits one
+:class:`IllConditionedWarning` that says why it may not (the closed loop is
+near the discount boundary or strongly non-normal); errors name what failed
+(:class:`NotStabilizingError`, :class:`NoStabilizingGainError`,
+:class:`RiccatiAccuracyError`). Half precision is refused. See
+:class:`lqrlib.linalg.SteinSolver` and the book's accuracy chapter.
 """
 
-from .errors import LQRInputError, NoStabilizingGainError, NotStabilizingError
+from .errors import (
+    IllConditionedWarning,
+    LQRInputError,
+    NoStabilizingGainError,
+    NotStabilizingError,
+    RiccatiAccuracyError,
+)
 from .linalg import SteinSolver, commutation, solve_stein, solve_stein_kronecker, spectral_radius, unvec, vec
 from .lqr import LQR, METHODS, PolicyPoint
 
@@ -17,6 +31,8 @@ __all__ = [
     "LQRInputError",
     "NotStabilizingError",
     "NoStabilizingGainError",
+    "RiccatiAccuracyError",
+    "IllConditionedWarning",
     "SteinSolver",
     "commutation",
     "solve_stein",

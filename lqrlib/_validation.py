@@ -29,8 +29,25 @@ def infer_dtype_device(*args):
     """
     for a in args:
         if isinstance(a, torch.Tensor) and a.is_floating_point():
+            check_dtype(a.dtype)
             return a.dtype, a.device
     return torch.float64, torch.device("cpu")
+
+
+#: Floating dtypes lqrlib computes in. Half precisions are refused: eigvals,
+#: solves and the Riccati equation have no half-precision kernels, and 3
+#: significant digits cannot meet any accuracy bound of :mod:`lqrlib.linalg`.
+SUPPORTED_DTYPES = (torch.float64, torch.float32)
+
+
+def check_dtype(dtype, name="the inputs"):
+    """Raise unless ``dtype`` is float64 or float32."""
+    if dtype not in SUPPORTED_DTYPES:
+        raise LQRInputError(
+            f"{name} have dtype {dtype}, which lqrlib does not support; expected torch.float64 "
+            "(the default) or torch.float32 (convert with .double() or .float())"
+        )
+    return dtype
 
 
 def as_tensor(x, name, dtype, device):
@@ -101,6 +118,12 @@ def check_psd(t, name, strict=False):
 def check_gamma(gamma):
     """Return ``gamma`` as a float in the open interval (0, 1) or raise."""
     if isinstance(gamma, torch.Tensor):
+        if gamma.requires_grad:
+            raise LQRInputError(
+                "gamma must not require grad: lqrlib treats the discount factor as a constant "
+                "and does not differentiate with respect to it; pass float(gamma) "
+                "(or gamma.detach()) to evaluate at a fixed gamma"
+            )
         if gamma.numel() != 1:
             raise LQRInputError(f"gamma must be a scalar in (0, 1), got shape {tuple(gamma.shape)}")
         gamma = gamma.item()

@@ -1,10 +1,18 @@
-"""Exceptions raised by lqrlib.
+"""Exceptions and warnings raised by lqrlib.
 
 Every error is a subclass of :class:`ValueError`, so callers that only care
-about "bad input" can catch that one class.
+about "bad input" can catch that one class. The one warning class,
+:class:`IllConditionedWarning`, says that a returned value may be less
+accurate than the documented bound (see :mod:`lqrlib.linalg`).
 """
 
-__all__ = ["LQRInputError", "NotStabilizingError", "NoStabilizingGainError"]
+__all__ = [
+    "LQRInputError",
+    "NotStabilizingError",
+    "NoStabilizingGainError",
+    "RiccatiAccuracyError",
+    "IllConditionedWarning",
+]
 
 
 class LQRInputError(ValueError):
@@ -20,4 +28,33 @@ class NotStabilizingError(LQRInputError):
 
 
 class NoStabilizingGainError(LQRInputError):
-    """The system has no gamma-stabilizing gain, so no optimum K* exists."""
+    """The system has no gamma-stabilizing gain, so no optimum K* exists.
+
+    Raised only when that is what the data say (an uncontrollable mode of
+    ``sqrt(gamma) A`` on or outside the unit circle, judged relative to the
+    data's scale), or when the Riccati equation has no stabilizing solution.
+    """
+
+
+class RiccatiAccuracyError(LQRInputError):
+    """A Riccati solver did not deliver an accurate gamma-stabilizing solution.
+
+    This is a statement about the *solver*, not the system: a stabilizing gain
+    may well exist (for example, value iteration can converge to a
+    non-stabilizing solution when Q leaves an unstable mode unobserved, and
+    scipy's DARE loses digits when the input is very expensive). The message
+    says which check failed and what to try.
+    """
+
+
+class IllConditionedWarning(UserWarning):
+    """The problem is so ill-conditioned that a returned value may be inaccurate.
+
+    Emitted when the estimated relative error of what lqrlib returns exceeds
+    :data:`lqrlib.linalg.WARN_RTOL` for the dtype (1e-6 in float64, 1e-2 in
+    float32). The estimate is ``cond * eps`` with ``cond`` the norm of the
+    inverse Stein operator of the closed loop (see
+    :attr:`lqrlib.linalg.SteinSolver.condition`); it grows like
+    ``1 / (1 - rho(sqrt(gamma) Acl))`` near the discount boundary and like the
+    square of the transient growth for non-normal closed loops.
+    """

@@ -18,7 +18,7 @@ import torch
 
 from . import systems
 from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError, NoStabilizingGainError
+from .errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from .linalg import unvec, vec
 from .lqr import PolicyPoint
 from .optimizers import run
@@ -36,7 +36,11 @@ __all__ = [
     "hessian_timing",
     "fit_exponent",
     "building_comparison",
+    "SpreadSweep",
+    "newton_spread_sweep",
     "reference_solvers",
+    "ReferenceGains",
+    "reference_gains",
     "hessian_peak_memory",
     "iteration_cost",
 ]
@@ -167,6 +171,22 @@ class Comparison:
             rows.append(row)
         return rows
 
+    def seconds_per_update(self, rule):
+        """Mean seconds per update of ``rule``, counting only the updates that changed K.
+
+        Once an iterate stops changing in floating point (a converged
+        Newton run, say), the next evaluation is a cache hit and costs almost
+        nothing; counting those updates would make a rule look cheaper than
+        it is. Runs with no such update are left out (NaN if none is left).
+        """
+        per = []
+        for h in self.histories[rule]:
+            moved = [k for k in range(h.iterations) if not torch.equal(h.gains[k], h.gains[k + 1])]
+            if moved:
+                k = moved[-1] + 1
+                per.append(float(h.time[k]) / k)
+        return statistics.fmean(per) if per else math.nan
+
     def errors(self, rule, length=None):
         """``|K - K*|_F`` of every run of ``rule`` as an array (runs x iterates),
         padded with the last value to ``length`` iterates."""
@@ -276,7 +296,7 @@ def _timing_gain(lqr):
     still gamma-stabilizing (timing barely depends on the gain); else None."""
     try:
         return lqr.optimal_gain(), ""
-    except NoStabilizingGainError as exc:
+    except (NoStabilizingGainError, RiccatiAccuracyError) as exc:
         note = f"K* not computable ({exc})"
     try:
         K = riccati_gain(lqr, riccati_solution(lqr))
@@ -322,6 +342,85 @@ def hessian_timing(sizes=(8, 16, 24, 32, 48), m=1, methods=("kronecker", "struct
     return HessianTiming(list(sizes), m, family, seconds, notes, repeats)
 
 
+@dataclass
+class ReferenceGains:
+    """The two references for K* on the reconstruction's ``random_system(n, m, seed n)``.
+
+    Per size ``n`` (lists in the order of ``sizes``):
+
+    ``vi_iterations``, ``vi_change``
+        Iterations of the reconstruction's value iteration and its last
+        relative change ``|P_{k+1} - P_k|_F / |P_{k+1}|_F``; it stops below
+        ``rtol`` (1e-14) or after ``max_iter`` (5000), or at the first
+        non-finite iterate (``vi_finite`` False).
+    ``vi_rho``
+        ``rho(sqrt(gamma) (A - B K))`` of the gain of its last finite iterate.
+    ``scipy_rho``
+        The same for the gain of scipy's ``solve_discrete_are`` (unpolished).
+    ``gain_gap``
+        ``|K_vi - K_scipy|_F / |K_scipy|_F``.
+    ``optimal_gain_error``
+        ``""`` when :meth:`LQR.optimal_gain` (scipy, polished and checked)
+        succeeds, else the name of the error it raised.
+    """
+
+    sizes: list
+    vi_iterations: list
+    vi_change: list
+    vi_finite: list
+    vi_rho: list
+    scipy_rho: list
+    gain_gap: list
+    optimal_gain_error: list
+
+    def vi_stopped(self, i):
+        """Whether value iteration met its stopping test at size index ``i``."""
+        return self.vi_finite[i] and self.vi_change[i] <= 1e-14
+
+
+def reference_gains(sizes=(8, 16, 24, 32, 48), m=1, rtol=1e-14, max_iter=5000):
+    """Value iteration as the reconstruction lists it, and scipy, on ``random_system(n, m, seed n)``.
+
+    Value iteration starts from ``P = Q`` and applies the discounted Riccati
+    map ``P <- Q + gamma A' P (A - B K(P))``, ``K(P) = gamma (R + gamma B'PB)^{-1}
+    B'PA``, until the relative change is at most ``rtol`` or ``max_iter``
+    iterations have run, and returns its last iterate whatever happened (as
+    the reconstruction's listing does). See :class:`ReferenceGains`.
+    """
+    rtol = check_positive_float(rtol, "rtol")
+    max_iter = check_positive_int(max_iter, "max_iter")
+    out = ReferenceGains(list(sizes), [], [], [], [], [], [], [])
+    for n in sizes:
+        lqr = systems.random_system(n, m, n)
+        g, A, B, Q = lqr.gamma, lqr.A, lqr.B, lqr.Q
+        P, change, finite, it = Q.clone(), math.inf, True, 0
+        for it in range(1, max_iter + 1):
+            P_new = Q + g * A.mT @ P @ (A - B @ riccati_gain(lqr, P))
+            P_new = (P_new + P_new.mT) / 2
+            step_change = float(torch.linalg.matrix_norm(P_new - P) / torch.linalg.matrix_norm(P_new))
+            if not (bool(torch.isfinite(P_new).all()) and math.isfinite(step_change)):
+                finite = False  # diverged: keep the last finite iterate and its change
+                break
+            P, change = P_new, step_change
+            if change <= rtol:
+                break
+        K_vi = riccati_gain(lqr, P)
+        K_sp = riccati_gain(lqr, riccati_solution(lqr))
+        try:
+            lqr.optimal_gain()
+            err = ""
+        except (NoStabilizingGainError, RiccatiAccuracyError) as exc:
+            err = type(exc).__name__
+        out.vi_iterations.append(it)
+        out.vi_change.append(change)
+        out.vi_finite.append(finite)
+        out.vi_rho.append(lqr.spectral_radius(K_vi))
+        out.scipy_rho.append(lqr.spectral_radius(K_sp))
+        out.gain_gap.append(float(torch.linalg.matrix_norm(K_vi - K_sp) / torch.linalg.matrix_norm(K_sp)))
+        out.optimal_gain_error.append(err)
+    return out
+
+
 # -- the building -------------------------------------------------------------
 
 
@@ -360,6 +459,191 @@ def building_comparison(lqr=None, rules=("gradient", "natural", "gauss_newton", 
                          step="fixed" if protocol == "fixed" else "armijo", step_sizes=steps)
     comp.settings["protocol"] = protocol
     return comp
+
+
+@dataclass
+class SpreadSweep:
+    """Where the fixed unit Newton step fails, start by start, for several start spreads.
+
+    Arrays have shape ``(len(spreads), starts)`` (NaN / False where fewer
+    stabilizing starts were found than asked for; ``found[i]`` says how many):
+
+    ``distance``
+        ``|K0 - K*|_F``.
+    ``min_eig``
+        Smallest eigenvalue of the exact Hessian ``H + gamma Lambda`` (Eqs 19,
+        21-23) at ``K0``; ``definite`` is ``min_eig > 0``.
+    ``step_ratio``
+        ``|D| / |K0 - K*|_F`` for the first Newton direction ``D`` (with the
+        run's damping; undamped wherever the Hessian is positive definite).
+    ``first_leaves``
+        The first unit step ``K0 + D`` is not gamma-stabilizing.
+    ``run_leaves``
+        A run of fixed unit Newton steps (``iterations`` updates, stopped at
+        ``|K - K*|_F < tol``) left the stabilizing set.
+    ``final_error``
+        ``|K - K*|_F`` where that run ended.
+    ``model_error``
+        ``|grad J(K0) - Hess(K0) vec(K0 - K*)| / (|lambda_min| |K0 - K*|_F)``:
+        how far the gradient is from that of the quadratic model at ``K0``
+        (whose minimizer would be ``K*``), in units of the smallest curvature
+        times the distance. For a positive definite Hessian the undamped unit
+        step lands at ``K0 + D`` with ``|K0 + D - K*|_F <= model_error
+        |K0 - K*|_F``, since ``K0 + D - K* = -Hess^{-1} (grad J - Hess
+        vec(K0 - K*))``: below 1 the step gets closer to ``K*``.
+    ``min_eig_star`` is ``lambda_min(Hess(K*))``; ``starts[i]`` lists the
+    starting gains of spread ``i``.
+    """
+
+    spreads: np.ndarray
+    relative: bool
+    scales: np.ndarray
+    K_star_norm: float
+    found: np.ndarray
+    distance: np.ndarray
+    min_eig: np.ndarray
+    step_ratio: np.ndarray
+    first_leaves: np.ndarray
+    run_leaves: np.ndarray
+    final_error: np.ndarray
+    model_error: np.ndarray
+    min_eig_star: float
+    starts: list
+
+    def share_leaving(self, first=False):
+        """Share of the found starts, per spread, whose unit Newton run (or first step) left the set."""
+        a = self.first_leaves if first else self.run_leaves
+        return np.array([a[i, : f].mean() if f else math.nan for i, f in enumerate(self.found)])
+
+    def _median(self, a, mask=None):
+        out = []
+        for i, f in enumerate(self.found):
+            vals = a[i, :f] if mask is None else a[i, :f][mask[i, :f]]
+            out.append(float(np.median(vals)) if vals.size else math.nan)
+        return np.array(out)
+
+    def median_min_eig(self):
+        """Median smallest Hessian eigenvalue per spread."""
+        return self._median(self.min_eig)
+
+    def median_step_ratio(self):
+        """Median ``|Newton step| / |K0 - K*|`` per spread."""
+        return self._median(self.step_ratio)
+
+    def definite_share(self):
+        """Share of the found starts, per spread, where the exact Hessian is positive definite."""
+        return np.array([self.definite[i, :f].mean() if f else math.nan for i, f in enumerate(self.found)])
+
+    @property
+    def definite(self):
+        """``min_eig > 0`` (False where no start was found)."""
+        return np.nan_to_num(self.min_eig, nan=-1.0) > 0
+
+    def median_model_error(self):
+        """Median ``model_error`` per spread (see the class docstring)."""
+        return self._median(self.model_error)
+
+    def rows(self):
+        """One dict per spread: spread, scale, starts, share leaving, definite share, medians."""
+        share, dshare = self.share_leaving(), self.definite_share()
+        eig, ratio = self.median_min_eig(), self.median_step_ratio()
+        curv = self.median_model_error()
+        return [dict(spread=float(sp), scale=float(sc), starts=int(f), share_leaving=float(sh),
+                     share_definite=float(d), median_min_eig=float(e), median_step_ratio=float(r),
+                     median_model_error=float(c))
+                for sp, sc, f, sh, d, e, r, c in zip(self.spreads, self.scales, self.found, share, dshare,
+                                                     eig, ratio, curv)]
+
+
+def _stabilizing_draws(lqr, K_star, count, scale, seed, max_draws):
+    gen = torch.Generator().manual_seed(seed)
+    out = []
+    for _ in range(max_draws):
+        K0 = K_star + scale * torch.randn(lqr.m, lqr.n, generator=gen, dtype=lqr.dtype)
+        if lqr.is_stabilizing(K0):
+            out.append(K0)
+            if len(out) == count:
+                break
+    return out
+
+
+def newton_spread_sweep(lqr, spreads=(0.02, 0.05, 0.1, 0.2, 0.5, 1.0), relative=False, starts=10,
+                        seed=0, iterations=30, tol=1e-10, damping="diagonal", max_draws=500):
+    """The fixed unit Newton step (the paper's Figure-2 protocol) against the start spread.
+
+    For each spread ``s`` draws up to ``starts`` gamma-stabilizing gains
+    ``K0 = K* + scale N(0, 1)`` (generator ``seed``, as
+    :func:`draw_starts`, at most ``max_draws`` draws; fewer are kept if
+    fewer are found), with ``scale = s`` (``relative=False``) or
+    ``scale = s |K*|_F / sqrt(m n)`` (``relative=True``, so that
+    ``E |K0 - K*|_F^2 = (s |K*|_F)^2``). At each start it records the
+    smallest eigenvalue of the exact Hessian, the length of the first
+    Newton step relative to ``|K0 - K*|_F``, whether that step leaves the
+    stabilizing set, and whether a run of ``iterations`` unit Newton steps
+    does (see :class:`SpreadSweep`).
+
+    Parameters
+    ----------
+    lqr : LQR
+    spreads : sequence of float
+        Positive spreads.
+    relative : bool
+        Spreads relative to ``|K*|_F`` instead of absolute.
+    starts, seed, iterations, max_draws : int
+    tol : float
+        A run stops once ``|K - K*|_F < tol``.
+    damping : {"diagonal", "eigen", "none"}
+        Newton's treatment of an indefinite Hessian (:func:`lqrlib.optimizers.run`).
+
+    Returns
+    -------
+    SpreadSweep
+
+    Raises
+    ------
+    LQRInputError
+        For a non-positive or non-finite spread, or bad counts.
+    """
+    from .optimizers import direction
+
+    spreads = np.asarray([check_positive_float(s, "spreads") for s in spreads], dtype=float)
+    if spreads.size == 0:
+        raise LQRInputError("spreads must hold at least one positive value, got none")
+    starts = check_positive_int(starts, "starts")
+    iterations = check_positive_int(iterations, "iterations")
+    max_draws = check_positive_int(max_draws, "max_draws")
+    tol = check_positive_float(tol, "tol")
+    K_star = lqr.optimal_gain()
+    k_norm = float(torch.linalg.matrix_norm(K_star))
+    unit = k_norm / math.sqrt(lqr.m * lqr.n) if relative else 1.0
+    scales = spreads * unit
+    shape = (spreads.size, starts)
+    dist, eig, ratio, ferr = (np.full(shape, math.nan) for _ in range(4))
+    first, left = np.zeros(shape, bool), np.zeros(shape, bool)
+    found = np.zeros(spreads.size, int)
+    curv = np.full(shape, math.nan)
+    all_starts = []
+    eig_star = float(torch.linalg.eigvalsh(lqr.at(K_star).hessian)[0])
+    for i, scale in enumerate(scales):
+        K0s = _stabilizing_draws(lqr, K_star, starts, float(scale), seed, max_draws)
+        found[i] = len(K0s)
+        all_starts.append(K0s)
+        for j, K0 in enumerate(K0s):
+            pt = lqr.at(K0)
+            d0 = float(torch.linalg.matrix_norm(K0 - K_star))
+            D, _ = direction(pt, "newton", damping)
+            dist[i, j] = d0
+            eig[i, j] = float(torch.linalg.eigvalsh(pt.hessian)[0])
+            resid = pt.grad - pt.hessian @ vec(K0 - K_star)
+            curv[i, j] = float(torch.linalg.vector_norm(resid)) / (abs(eig[i, j]) * d0)
+            ratio[i, j] = float(torch.linalg.matrix_norm(D)) / d0
+            first[i, j] = not lqr.is_stabilizing(K0 + D)
+            h = run(lqr, K0, "newton", step="fixed", step_size=1.0, K_star=K_star, tol=tol,
+                    max_iter=iterations, damping=damping)
+            left[i, j] = h.reason.startswith("fixed step left")
+            ferr[i, j] = h.error[-1]
+    return SpreadSweep(spreads, bool(relative), scales, k_norm, found, dist, eig, ratio, first, left, ferr,
+                       curv, eig_star, all_starts)
 
 
 def reference_solvers(lqr, tol=1e-8, repeats=5):

@@ -4,16 +4,28 @@ Stein (discrete Lyapunov) solves.
 Conventions follow the paper: ``vec`` stacks the **columns** of a matrix, so
 for ``K`` of shape ``(m, n)`` the entry ``K[i, j]`` sits at ``theta[i + j*m]``
 and ``vec(A X B) = (B' kron A) vec(X)``.
+
+Stein solves go by doubling, with a backward-stable Schur fallback for
+strongly non-normal operators; :class:`SteinSolver` documents the accuracy
+contract of the library and when :class:`lqrlib.IllConditionedWarning` is
+emitted (:data:`WARN_RTOL`: 1e-6 in float64, 1e-2 in float32).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
+import warnings
+import functools
+from functools import cached_property
 
+import numpy as np
+import scipy.linalg
 import torch
 
 from ._validation import check_positive_int
-from .errors import LQRInputError, NotStabilizingError
+from .errors import IllConditionedWarning, LQRInputError, NotStabilizingError
 
 __all__ = [
     "vec",
@@ -22,6 +34,9 @@ __all__ = [
     "kron",
     "spectral_radius",
     "SteinSolver",
+    "WARN_RTOL",
+    "ERROR_FACTOR",
+    "warn_rtol",
     "solve_stein",
     "solve_stein_kronecker",
 ]
@@ -126,18 +141,167 @@ def _check_stein_rhs(A, C):
         raise LQRInputError("C contains NaN or inf entries; expected finite values")
 
 
+#: Relative-error bound behind :class:`lqrlib.IllConditionedWarning`, per dtype:
+#: lqrlib warns when the estimated relative error of a returned value
+#: (``ERROR_FACTOR * condition * eps``, see :attr:`SteinSolver.condition`)
+#: exceeds it.
+WARN_RTOL = {torch.float64: 1e-6, torch.float32: 1e-2}
+
+#: Safety factor of the error estimate ``ERROR_FACTOR * condition * eps``. It
+#: covers the Hessian, the least accurate returned quantity (measured in
+#: book/accuracy.ipynb: its relative error stays below ``condition * eps``
+#: times a small factor; the cost's is smaller).
+ERROR_FACTOR = 20.0
+
+
+def warn_rtol(dtype):
+    """The relative-error bound of :class:`lqrlib.IllConditionedWarning` for ``dtype``."""
+    return WARN_RTOL.get(dtype, 1e-2)
+
+
+def _growth_max(dtype):
+    # Doubling forms F_{k+1} = fl(F_k F_k), whose absolute rounding error is
+    # ~ eps |F_k|^2, and sums terms of size |F_k|^2 |X| that cancel; measured
+    # (book/accuracy.ipynb), its error outgrows ERROR_FACTOR * condition * eps
+    # once |F_k|_F^2 / n passes about eps^(-1/3) (1.7e5 in float64, 2e2 in
+    # float32), so the backward-stable Schur solve takes over there.
+    return torch.finfo(dtype).eps ** (-1 / 3)
+
+
+_PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+_FUNCTOOLS = os.path.abspath(functools.__file__)
+
+
+def _user_stacklevel():
+    """stacklevel that attributes a warning to the first caller outside lqrlib."""
+    frame, level = sys._getframe(1), 1
+    while frame is not None:
+        path = os.path.abspath(frame.f_code.co_filename)
+        if not (path.startswith(_PACKAGE_DIR + os.sep) or path == _FUNCTOOLS):  # cached_property
+            break
+        frame, level = frame.f_back, level + 1
+    return level
+
+
+def _triangular_stein(T, gamma, C):
+    """Solve ``Y - gamma T Y T^H = C`` for upper triangular complex ``T``, column by column.
+
+    Column ``j`` (last first) solves the triangular system
+    ``(I - gamma conj(T_jj) T) y_j = c_j + gamma T sum_{l > j} y_l conj(T_jl)``
+    (Kitagawa 1977; Bartels-Stewart for the Stein equation). ``O(n^3)``.
+    """
+    n = T.shape[-1]
+    Y = torch.zeros_like(C)
+    eye = torch.eye(n, dtype=T.dtype, device=T.device)
+    Tc = T.conj()
+    for j in range(n - 1, -1, -1):
+        rhs = C[..., :, j]
+        if j < n - 1:
+            s = Y[..., :, j + 1:] @ Tc[j, j + 1:]
+            rhs = rhs + gamma * (s @ T.mT)
+        M = eye - (gamma * Tc[j, j]) * T
+        Y[..., :, j] = torch.linalg.solve_triangular(M, rhs.unsqueeze(-1), upper=True).squeeze(-1)
+    return Y
+
+
+class _SchurFactors:
+    """Complex Schur form ``A = U T U^H`` (and the flipped one of ``A'``), computed once."""
+
+    def __init__(self, A, gamma):
+        a = A.detach().cpu().to(torch.float64).numpy()
+        T, U = scipy.linalg.schur(a, output="complex")
+        cdtype = torch.complex128 if A.dtype == torch.float64 else torch.complex64
+        to = dict(dtype=cdtype, device=A.device)
+        self.gamma = gamma
+        self.real = not A.is_complex()
+        self.T = torch.as_tensor(T).to(**to)
+        self.U = torch.as_tensor(U).to(**to)
+        # A' = A^H = U T^H U^H = (U J)(J T^H J)(J U^H), J the reversal: J T^H J is upper triangular
+        self.T_adj = torch.as_tensor(np.ascontiguousarray(T.conj().T[::-1, ::-1])).to(**to)
+        self.U_adj = torch.as_tensor(np.ascontiguousarray(U[:, ::-1])).to(**to)
+        self.rho = math.sqrt(gamma) * float(np.abs(np.diag(T)).max())
+
+    def solve(self, C, adjoint):
+        T, U = (self.T_adj, self.U_adj) if adjoint else (self.T, self.U)
+        Ct = U.mH @ C.to(U.dtype) @ U
+        X = U @ _triangular_stein(T, self.gamma, Ct) @ U.mH
+        return X.real if self.real else X
+
+
+class _SchurStein(torch.autograd.Function):
+    """``X = S(A, C)``, the Stein solve by Schur factors, with its adjoint as backward.
+
+    For ``X - gamma A X A' = C`` and an output cotangent ``G``: ``W`` solves the
+    adjoint equation ``W - gamma A' W A = G``, the cotangent of ``C`` is ``W``
+    and that of ``A`` is ``gamma (W A X' + W' A X)``. The backward is written
+    with this same Function, so it is differentiable again (autograd Hessians).
+    """
+
+    @staticmethod
+    def forward(ctx, A, C, factors, adjoint):
+        with torch.no_grad():
+            X = factors.solve(C, adjoint)
+        ctx.factors, ctx.adjoint = factors, adjoint
+        ctx.save_for_backward(A, X)
+        return X
+
+    @staticmethod
+    def backward(ctx, G):
+        A, X = ctx.saved_tensors
+        g = ctx.factors.gamma
+        W = _SchurStein.apply(A, G, ctx.factors, not ctx.adjoint)
+        gA = None
+        if ctx.needs_input_grad[0]:
+            if ctx.adjoint:  # X - g A' X A = C
+                gA = g * (X @ A @ W.mT + X.mT @ A @ W)
+            else:  # X - g A X A' = C
+                gA = g * (W @ A @ X.mT + W.mT @ A @ X)
+            if gA.dim() > 2:
+                gA = gA.reshape(-1, *A.shape).sum(0)
+        gC = W if ctx.needs_input_grad[1] else None
+        return gA, gC, None, None
+
+
 class SteinSolver:
-    """Solve ``X - gamma A X A' = C`` and its adjoint by squared Smith doubling.
+    """Solve ``X - gamma A X A' = C`` and its adjoint: doubling, or a Schur solve.
 
     With ``F = sqrt(gamma) A`` the solution is ``X = sum_t F^t C F'^t``.
-    Doubling sums ``2^k`` terms after ``k`` steps,
-    ``X <- X + F_k X F_k'`` with ``F_{k+1} = F_k^2`` (Smith 1968), so a
-    contraction ``rho(F) < 1`` needs only ``O(log(1 / (1 - rho)))`` steps.
-    The powers ``F_k`` do not depend on ``C``: they are computed once here
-    and shared by every right-hand side (a batch of them costs two matrix
+
+    **Doubling (the default path).** Squared Smith doubling sums ``2^k`` terms
+    after ``k`` steps, ``X <- X + F_k X F_k'`` with ``F_{k+1} = F_k^2`` (Smith
+    1968), so a contraction ``rho(F) < 1`` needs only ``O(log(1 / (1 - rho)))``
+    steps. The powers ``F_k`` do not depend on ``C``: they are computed once
+    here and shared by every right-hand side (a batch of them costs two matrix
     products per step and per matrix). Everything is plain matrix
-    multiplication, so it runs on any device and torch autograd
-    differentiates through it (to any order) without a custom rule.
+    multiplication, so it runs on any device and torch autograd differentiates
+    through it (to any order) without a custom rule.
+
+    **Schur fallback.** Repeated squaring is not backward stable: for a
+    strongly non-normal ``F`` (transient growth ``max_t |F^t|`` large) the
+    rounding error of ``F_k^2`` is amplified and the powers may even stop
+    decaying although ``rho(F) < 1``. When a power has
+    ``|F_k|_F^2 / n > eps^(-1/3)`` (1.7e5 in float64, 2e2 in float32), or
+    the powers do not decay within ``max_doublings``, the solver switches
+    to the backward-stable
+    Bartels-Stewart/Kitagawa method: the complex Schur form ``A = U T U^H``
+    (scipy/LAPACK, on the CPU, in float64), then ``n`` triangular solves in
+    torch in the input's (complex) dtype on its device. Its autograd rule is
+    the adjoint Stein solve (a custom ``torch.autograd.Function`` whose
+    backward is differentiable again, so autograd Hessians work). Only when
+    the Schur form confirms ``rho(F) >= 1`` does it raise.
+
+    **Accuracy contract.** :attr:`condition` estimates
+    ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (exact in the spectral norm on
+    symmetric right-hand sides, since ``T^{-1}`` is a positive map); it is
+    about ``1 / (1 - rho^2)`` for a normal ``F`` and at least
+    ``max_t |F^t|_2^2``. The relative error of what lqrlib computes from the
+    solves (cost, gradient, Hessian) is expected below
+    ``ERROR_FACTOR * condition * eps``; when that exceeds :func:`warn_rtol`
+    (1e-6 in float64, 1e-2 in float32), the constructor emits
+    :class:`lqrlib.IllConditionedWarning` (see :meth:`check_conditioning`:
+    on the doubling path the check costs two vector norms per solve and no
+    extra solve; :attr:`condition` itself is computed only on request or on
+    the Schur path).
 
     Parameters
     ----------
@@ -148,49 +312,182 @@ class SteinSolver:
     max_doublings : int, optional
         Bound on the number of squarings (64 covers ``1 - rho`` down to
         about ``1e-17``).
+    method : {"auto", "doubling", "schur"}, optional
+        ``"auto"`` (default): doubling, with the Schur fallback described
+        above; ``"doubling"``: never fall back (raise instead); ``"schur"``:
+        always use the Schur solve.
+    warn : bool, optional
+        Emit :class:`lqrlib.IllConditionedWarning` when the estimated error
+        exceeds the bound (default True).
+
+    Attributes
+    ----------
+    path : str
+        ``"doubling"`` or ``"schur"``, the method in use.
 
     Raises
     ------
     NotStabilizingError
-        If the powers do not decay, i.e. ``sqrt(gamma) A`` is not a contraction.
+        If ``sqrt(gamma) A`` is not a contraction (``rho >= 1`` in its Schur form).
     """
 
-    def __init__(self, A, gamma, max_doublings=64):
+    def __init__(self, A, gamma, max_doublings=64, method="auto", warn=True):
         _check_stein_operator(A, gamma)
+        if method not in ("auto", "doubling", "schur"):
+            raise LQRInputError(f"method must be 'auto', 'doubling' or 'schur', got {method!r}")
+        self.A, self.gamma = A, gamma
+        eps = torch.finfo(A.dtype).eps
+        self._bound = math.inf
+        self._watch = False
+        self._what = "the Stein solves of this closed loop"
+        #: Largest ``sqrt(n) |X|_F / |C|_F`` seen by a watched solve (0 when not watched).
+        self.amplification = 0.0
+        self.powers = None
+        self._factors = None
+        if method != "schur":
+            self.powers = self._doubling(A, gamma, max_doublings, eps)
+        if self.powers is None:
+            if method == "doubling":
+                raise NotStabilizingError(
+                    "sqrt(gamma) A is not a contraction: its powers did not decay in "
+                    f"{max_doublings} doublings (spectral radius "
+                    f"{spectral_radius(math.sqrt(gamma) * A):.6g}, expected < 1); "
+                    "method='auto' would try the Schur solve"
+                )
+            self._schur(A, gamma, eps)
+        self.path = "doubling" if self.powers is not None else "schur"
+        if warn:
+            self.check_conditioning()
+
+    def _doubling(self, A, gamma, max_doublings, eps):
         F = math.sqrt(gamma) * A
         # The tail left after k doublings is F_k X F_k', bounded by |F_k|^2 |X|.
-        tol = torch.finfo(A.dtype).eps / 8
-        powers = []
+        tol = eps / 8
+        growth = _growth_max(A.dtype)
+        powers, bound = [], 1.0
         for _ in range(max_doublings):
             nrm = float(torch.linalg.matrix_norm(F.detach()))
-            if not math.isfinite(nrm):
-                break
+            # |F|_F^2 / n: a lower bound on |F|_2^2 that does not grow with n for normal F
+            if not math.isfinite(nrm) or nrm * nrm > growth * A.shape[0]:
+                return None
             # Keep at least one doubling: the dropped tail F X F' is tiny in value
             # but not in its second derivative, which autograd Hessians need.
             if nrm * nrm <= tol and powers:
-                self.powers = powers
-                return
+                self._bound = bound
+                return powers
+            bound *= 1 + nrm * nrm
             powers.append(F)
             F = F @ F
-        raise NotStabilizingError(
-            "sqrt(gamma) A is not a contraction: its powers did not decay in "
-            f"{max_doublings} doublings (spectral radius {spectral_radius(math.sqrt(gamma) * A):.6g}, "
-            "expected < 1)"
+        return None
+
+    def _schur(self, A, gamma, eps):
+        self._factors = _SchurFactors(A, gamma)
+        rho = self._factors.rho
+        n = A.shape[0]
+        if not rho < 1 - 4 * n * eps:
+            raise NotStabilizingError(
+                "sqrt(gamma) A is not a contraction: the diagonal of its Schur form has "
+                f"spectral radius {rho:.17g}, expected < 1"
+                + ("" if rho >= 1 else f" by more than rounding ({4 * n * eps:.2g})")
+            )
+
+    @property
+    def spectral_radius(self):
+        """``rho(sqrt(gamma) A)``: from the Schur form on the Schur path, else from eigvals."""
+        if self._factors is not None:
+            return self._factors.rho
+        return spectral_radius(math.sqrt(self.gamma) * self.A)
+
+    @cached_property
+    def condition(self):
+        """``|T^{-1}|_2 = |sum_t F^t F'^t|_2``, the conditioning of the Stein solve.
+
+        One extra solve with ``C = I`` (cached). See the class docstring.
+        """
+        eye = torch.eye(self.A.shape[0], dtype=self.A.dtype, device=self.A.device)
+        with torch.no_grad():
+            X = self._solve(eye, adjoint=False, graph=False)
+        return float(torch.linalg.eigvalsh((X + X.mT) / 2)[-1])
+
+    def error_estimate(self):
+        """Estimated relative error ``ERROR_FACTOR * condition * eps`` of values built on these solves."""
+        return ERROR_FACTOR * self.condition * torch.finfo(self.A.dtype).eps
+
+    def check_conditioning(self, what="the Stein solves of this closed loop"):
+        """Warn (:class:`lqrlib.IllConditionedWarning`) if the solves may miss the accuracy bound.
+
+        Called by the constructor (unless ``warn=False``). On the Schur path
+        the exact :attr:`condition` is computed and judged here. On the
+        doubling path the free upper bound ``prod_k (1 + |F_k|_F^2)`` rules a
+        warning out for many problems at no cost; otherwise every later solve is watched: its amplification
+        ``|X|_F / |C|_F``, a lower bound on :attr:`condition` that is close to
+        it for well-conditioned right-hand sides such as ``Sigma_eff``
+        (``sqrt(n) |X|_F / |C|_F`` is used, which bounds ``|X|_2 / |C|_2``), is
+        judged against the bound, and the first one over it warns.
+
+        Returns the exact estimate on the Schur path, else None.
+        """
+        eps = torch.finfo(self.A.dtype).eps
+        bound = warn_rtol(self.A.dtype)
+        self._what = what
+        if self.powers is None:
+            est = self.error_estimate()
+            if est > bound:
+                self._warn(self.condition, est, bound)
+            return est
+        if ERROR_FACTOR * self._bound * eps <= bound:
+            return None
+        self._watch = True
+        return None
+
+    def _warn(self, cond, est, bound):
+        self._watch = False
+        warnings.warn(
+            f"ill-conditioned problem: {self._what} have condition at least {cond:.3g} "
+            f"(|sum_t F^t F'^t|, F = sqrt(gamma) A, spectral radius {self.spectral_radius:.12g}), "
+            f"so results may carry a relative error up to about {est:.2g} in {self.A.dtype} "
+            f"(bound {bound:g}; solved by {'doubling' if self.powers is not None else 'the Schur method'})",
+            IllConditionedWarning,
+            stacklevel=_user_stacklevel(),
         )
+
+    def _observe(self, C, X):
+        # amplification of this solve, a lower bound on the condition (cheap: two norms)
+        c = float(torch.linalg.vector_norm(C.detach()))
+        if c == 0:
+            return
+        # sqrt(n): |X|_2 / |C|_2 <= sqrt(n) |X|_F / |C|_F, so the estimate is not lowered by the norm
+        amp = math.sqrt(self.A.shape[0]) * float(torch.linalg.vector_norm(X.detach())) / c
+        self.amplification = max(self.amplification, amp)
+        eps = torch.finfo(self.A.dtype).eps
+        est = ERROR_FACTOR * amp * eps
+        bound = warn_rtol(self.A.dtype)
+        if est > bound:
+            self._warn(amp, est, bound)
+
+    def _solve(self, C, adjoint, graph=True):
+        if self.powers is not None:
+            X = C
+            if adjoint:
+                for F in self.powers:
+                    X = X + F.mT @ X @ F
+            else:
+                for F in self.powers:
+                    X = X + F @ X @ F.mT
+            if self._watch:
+                self._observe(C, X)
+            return X
+        if graph:
+            return _SchurStein.apply(self.A, C, self._factors, adjoint)
+        return self._factors.solve(C, adjoint)
 
     def solve(self, C):
         """Return ``X`` with ``X - gamma A X A' = C`` (``C`` may be a batch)."""
-        X = C
-        for F in self.powers:
-            X = X + F @ X @ F.mT
-        return X
+        return self._solve(C, adjoint=False)
 
     def solve_adjoint(self, C):
         """Return ``X`` with ``X - gamma A' X A = C`` (``C`` may be a batch)."""
-        X = C
-        for F in self.powers:
-            X = X + F.mT @ X @ F
-        return X
+        return self._solve(C, adjoint=True)
 
 
 def solve_stein(A, C, gamma, adjoint=False):

@@ -11,13 +11,21 @@ Discounting is the undiscounted problem for the scaled pair
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import scipy.linalg
 import torch
 
 from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError, NoStabilizingGainError
+from .errors import (
+    IllConditionedWarning,
+    LQRInputError,
+    NoStabilizingGainError,
+    NotStabilizingError,
+    RiccatiAccuracyError,
+)
+from .linalg import SteinSolver, spectral_radius
 
 __all__ = [
     "optimal_gain",
@@ -26,6 +34,9 @@ __all__ = [
     "riccati_gain",
     "value_iteration",
     "is_stabilizable",
+    "uncontrollable_modes",
+    "polish",
+    "residual_tolerance",
 ]
 
 
@@ -44,40 +55,85 @@ def riccati_gain(lqr, P):
 
 
 def riccati_residual(lqr, P):
-    """Relative residual of the discounted Riccati equation at ``P``.
+    """Scale-relative residual of the discounted Riccati equation at ``P``.
 
-    Returns ``|Q + gamma A'PA - gamma A'PB K - P|_F / max(1, |P|_F)`` with ``K`` the
-    Riccati gain of ``P``; zero for the exact solution.
+    With ``K`` the Riccati gain of ``P``, the residual
+    ``Res = Q + gamma A'PA - gamma A'PB K - P`` is measured against the size
+    of the terms it is made of:
+    ``|Res|_F / (|Q|_F + gamma |A'PA|_F + gamma |A'PBK|_F + |P|_F)``.
+    Rounding alone leaves about ``n eps`` of it, whatever the scaling of Q
+    and R; zero for the exact solution.
     """
     K = riccati_gain(lqr, P)
     g, A, B = lqr.gamma, lqr.A, lqr.B
-    res = lqr.Q + g * A.mT @ P @ A - g * A.mT @ P @ B @ K - P
-    return float(torch.linalg.matrix_norm(res) / max(1.0, float(torch.linalg.matrix_norm(P))))
+    APA, APBK = A.mT @ P @ A, A.mT @ P @ B @ K
+    res = lqr.Q + g * APA - g * APBK - P
+    nrm = torch.linalg.matrix_norm
+    scale = float(nrm(lqr.Q) + g * nrm(APA) + g * nrm(APBK) + nrm(P))
+    return float(nrm(res)) / scale if scale > 0 else 0.0
 
 
-def is_stabilizable(lqr, tol=1e-9):
-    """PBH test: some gain makes ``sqrt(gamma) (A - B K)`` a contraction.
+def _pbh_tol(n, dtype):
+    """Rank tolerance of the PBH test: rounding of the scaled pencil, ``100 n eps``."""
+    return 100 * n * torch.finfo(dtype).eps
 
-    Every eigenvalue ``lam`` of ``sqrt(gamma) A`` with ``|lam| >= 1`` must have
-    ``rank [lam I - sqrt(gamma) A, B] = n``.
+
+def uncontrollable_modes(lqr, tol=None):
+    """Eigenvalues of ``sqrt(gamma) A`` with ``|lam| >= 1`` that no gain can move.
+
+    A mode is uncontrollable when ``[lam I - sqrt(gamma) A, B]`` loses rank
+    (Popov-Belevitch-Hautus). The test is relative to the data's scale: the
+    two blocks are normalized, ``(lam I - sqrt(gamma) A) / |sqrt(gamma) A|_2``
+    and ``B / |B|_2``, and the rank is judged with the smallest singular
+    value against ``tol`` (default ``100 n eps``, the rounding of the data).
+    So ``B = [1e-9, 1]'`` is controllable (a gain of order 1e9 moves the
+    first mode), and a stable mode (``|lam| < 1``, however close) needs no
+    control at all.
+
+    Returns
+    -------
+    list of (complex, float)
+        ``(lam, sigma_min)`` per uncontrollable mode on or outside the unit circle.
     """
+    n = lqr.n
+    tol = _pbh_tol(n, lqr.dtype) if tol is None else check_positive_float(tol, "tol")
     A = np.sqrt(lqr.gamma) * _np(lqr.A)
     B = _np(lqr.B)
-    n = A.shape[0]
+    a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
+    b_scale = np.linalg.norm(B, 2)
+    if b_scale == 0:
+        Bn = B.astype(complex)
+    else:
+        Bn = (B / b_scale).astype(complex)
+    edge = 1 - 10 * torch.finfo(lqr.dtype).eps  # |lam| = 1 within the eigenvalue's rounding
+    bad = []
     for lam in np.linalg.eigvals(A):
-        if abs(lam) >= 1 - tol:
-            M = np.hstack([lam * np.eye(n) - A, B.astype(complex)])
+        if abs(lam) >= edge:
+            M = np.hstack([(lam * np.eye(n) - A) / a_scale, Bn])
             s = np.linalg.svd(M, compute_uv=False)
-            if s[-1] <= tol * max(1.0, s[0]):
-                return False
-    return True
+            if s[-1] <= tol:
+                bad.append((complex(lam), float(s[-1])))
+    return bad
+
+
+def is_stabilizable(lqr, tol=None):
+    """PBH test: some gain makes ``sqrt(gamma) (A - B K)`` a contraction.
+
+    True unless :func:`uncontrollable_modes` finds a mode with ``|lam| >= 1``
+    (scale-relative rank test, see there).
+    """
+    return not uncontrollable_modes(lqr, tol)
 
 
 def _require_stabilizable(lqr):
-    if not is_stabilizable(lqr):
+    bad = uncontrollable_modes(lqr)
+    if bad:
+        lam, smin = bad[0]
         raise NoStabilizingGainError(
             "the system has no gamma-stabilizing gain: (sqrt(gamma) A, sqrt(gamma) B) "
-            "has an uncontrollable mode with |eigenvalue| >= 1; expected a stabilizable pair"
+            f"has an uncontrollable mode with eigenvalue {lam:.6g} of sqrt(gamma) A "
+            f"(|eigenvalue| = {abs(lam):.6g} >= 1; PBH smallest singular value {smin:.2g} of the "
+            "scaled [lam I - sqrt(gamma) A, B]); expected a stabilizable pair"
         )
 
 
@@ -102,11 +158,77 @@ def riccati_solution(lqr):
     return _to(lqr, (P + P.T) / 2)
 
 
+def _hewer_step(lqr, K):
+    """One Newton-Kleinman/Hewer step: P of the gain K (one Stein solve), or None if K is not stabilizing."""
+    Acl = lqr.A - lqr.B @ K
+    if not lqr.gamma**0.5 * spectral_radius(Acl) < 1:
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IllConditionedWarning)
+            solver = SteinSolver(Acl, lqr.gamma, warn=False)
+    except NotStabilizingError:
+        return None
+    P = solver.solve_adjoint(lqr.Q + K.mT @ lqr.R @ K)
+    return (P + P.mT) / 2
+
+
+def polish(lqr, P, steps=4):
+    """Refine a Riccati solution by Newton-Kleinman / Hewer steps.
+
+    Each step takes the Riccati gain ``K`` of ``P`` and replaces ``P`` by the
+    value matrix of ``K`` (Eq 8, one Stein solve); the iteration converges
+    quadratically to the stabilizing solution from any stabilizing ``K``
+    (Hewer 1971). A step is kept only while it lowers
+    :func:`riccati_residual`.
+
+    Returns
+    -------
+    (torch.Tensor, float)
+        The best ``P`` found and its residual.
+    """
+    best, best_res = P, riccati_residual(lqr, P)
+    for _ in range(steps):
+        P_new = _hewer_step(lqr, riccati_gain(lqr, best))
+        if P_new is None or not bool(torch.isfinite(P_new).all()):
+            break
+        res = riccati_residual(lqr, P_new)
+        if not res < best_res:
+            break
+        best, best_res = P_new, res
+        if res <= 4 * torch.finfo(lqr.dtype).eps:
+            break
+    return best, best_res
+
+
+def residual_tolerance(lqr):
+    """Largest accepted :func:`riccati_residual`: ``max(1e-8, 1e3 eps)``.
+
+    The residual is relative to the equation's own terms, so rounding leaves
+    about ``n eps`` whatever the scaling of Q and R; float32 gets ``1.2e-4``.
+    """
+    return max(1e-8, 1e3 * torch.finfo(lqr.dtype).eps)
+
+
+def _check_stabilizing_solution(lqr, P, how):
+    K = riccati_gain(lqr, P)
+    rho = lqr.gamma**0.5 * spectral_radius(lqr.A - lqr.B @ K)
+    if not rho < 1:
+        raise RiccatiAccuracyError(
+            f"{how} converged to a Riccati solution whose gain is not gamma-stabilizing "
+            f"(rho(sqrt(gamma) (A - B K)) = {rho:.6g}, expected < 1): Q leaves a mode of "
+            "sqrt(gamma) A with |eigenvalue| >= 1 unobserved, so the iteration found the "
+            "minimal solution, not the stabilizing one; use method='riccati' for the stabilizing solution"
+        )
+    return K
+
+
 def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
     """P by value iteration on the discounted Riccati equation (the reconstruction's reference).
 
     Starts from ``P = Q`` and iterates the Riccati map until
-    ``|P_{k+1} - P_k|_F <= rtol |P_{k+1}|_F``.
+    ``|P_{k+1} - P_k|_F <= rtol |P_{k+1}|_F`` (or both are zero, e.g. ``Q = 0``
+    with a stable A, where ``P = 0`` and ``K = 0``).
 
     Parameters
     ----------
@@ -122,8 +244,12 @@ def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
     Raises
     ------
     NoStabilizingGainError
-        If the system is not stabilizable, or the iteration does not reach
-        ``rtol`` within ``max_iter`` steps.
+        If the system is not stabilizable.
+    RiccatiAccuracyError
+        If the iteration does not reach ``rtol`` within ``max_iter`` steps,
+        diverges, or converges to a solution whose gain is not
+        gamma-stabilizing (an unstable mode that Q does not observe); the
+        system may still have a stabilizing gain.
     """
     rtol = max(1e-14, 10 * torch.finfo(lqr.dtype).eps) if rtol is None else check_positive_float(rtol, "rtol")
     max_iter = check_positive_int(max_iter, "max_iter")
@@ -135,15 +261,18 @@ def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
         K = riccati_gain(lqr, P)
         P_new = Q + g * A.mT @ P @ (A - B @ K)
         P_new = (P_new + P_new.mT) / 2
-        change = float(torch.linalg.matrix_norm(P_new - P) / torch.linalg.matrix_norm(P_new))
+        diff = float(torch.linalg.matrix_norm(P_new - P))
+        size = float(torch.linalg.matrix_norm(P_new))
+        change = 0.0 if diff == 0 else diff / size  # 0/0 when P stays 0 (Q = 0): converged
         if not math.isfinite(change):
-            raise NoStabilizingGainError(
+            raise RiccatiAccuracyError(
                 f"value iteration diverged (non-finite P) at iteration {it}; expected finite iterates"
             )
         P = P_new
         if change <= rtol:
+            _check_stabilizing_solution(lqr, P, "value iteration")
             return (P, (it, change)) if return_info else P
-    raise NoStabilizingGainError(
+    raise RiccatiAccuracyError(
         f"value iteration did not converge: relative change {change:.3g} after {max_iter} "
         f"iterations, expected <= {rtol:g}"
     )
@@ -157,7 +286,10 @@ def optimal_gain(lqr, method="riccati", return_value_matrix=False, **kwargs):
     lqr : LQR
     method : {"riccati", "value_iteration"}
         ``"riccati"``: ``scipy.linalg.solve_discrete_are`` on the
-        ``sqrt(gamma)``-scaled system (Laub 1979), checked by its residual;
+        ``sqrt(gamma)``-scaled system (Laub 1979), polished by up to four
+        Newton-Kleinman/Hewer steps (:func:`polish`, one Stein solve each),
+        then checked by its scale-relative residual (:func:`riccati_residual`
+        below :func:`residual_tolerance`) and by the stability of its gain;
         ``"value_iteration"``: the reconstruction's reference,
         :func:`value_iteration` (``kwargs`` go there).
     return_value_matrix : bool
@@ -166,18 +298,26 @@ def optimal_gain(lqr, method="riccati", return_value_matrix=False, **kwargs):
     Raises
     ------
     NoStabilizingGainError
-        If the system has no gamma-stabilizing gain.
+        If the system has no gamma-stabilizing gain (a mode that no gain can
+        move, judged relative to the data's scale), or the Riccati equation
+        has no stabilizing solution.
+    RiccatiAccuracyError
+        If the solver's answer fails its accuracy checks even after polishing
+        (a statement about the solver, not the system).
     LQRInputError
         For an unknown ``method``.
     """
     if method == "riccati":
         P = riccati_solution(lqr)
-        res = riccati_residual(lqr, P)
-        tol = max(1e-8, 1e3 * torch.finfo(lqr.dtype).eps)  # float32: P is rounded to ~1e-7
+        P, res = polish(lqr, P)
+        tol = residual_tolerance(lqr)
         if not res < tol:
-            raise NoStabilizingGainError(
-                f"solve_discrete_are returned P with relative Riccati residual {res:.3g}, expected < {tol:.3g}"
+            raise RiccatiAccuracyError(
+                f"solve_discrete_are returned P with scale-relative Riccati residual {res:.3g} even after "
+                f"Newton-Kleinman polishing, expected < {tol:.3g}; the problem is too ill-conditioned "
+                "for float arithmetic (this does not mean that no stabilizing gain exists)"
             )
+        _check_stabilizing_solution(lqr, P, "solve_discrete_are")
     elif method == "value_iteration":
         P = value_iteration(lqr, **kwargs)
     else:

@@ -9,8 +9,14 @@ Two ideas replace the dense Kronecker solves of :mod:`lqrlib.kronecker`:
   the closed loop, where ``T^{-1}`` is the elementwise kernel
   ``1 / (1 - gamma lambda_p lambda_q)``; that gives the whole
   ``mn x mn`` matrix in ``O(m^2 n^3)``. If the eigenvector matrix is
-  ill-conditioned, it falls back to ``mn`` batched directional solves that
-  share one set of powers (``O(m n^4)``).
+  ill-conditioned for the dtype (``cond > cond_limit(dtype)``: 1e4 in
+  float64, 84 in float32), it falls back to ``mn`` batched directional
+  solves that share one set of powers (``O(m n^4)``).
+
+Accuracy: see :class:`lqrlib.linalg.SteinSolver` for the contract (relative
+error below ``ERROR_FACTOR * condition * eps``, or an
+:class:`lqrlib.IllConditionedWarning`); the eigenbasis contraction adds at
+most ``EIG_ERROR_FACTOR * cond * eps`` (4.4e-11 in float64, 2e-4 in float32).
 
 Notation: ``Acl = A - B K``; ``E = R K - gamma B' P Acl`` is the m x n
 residual the paper calls S (Eq 16); ``G = R + gamma B' P B``.
@@ -24,6 +30,9 @@ from .linalg import kron, unvec, vec
 
 __all__ = [
     "COND_MAX",
+    "EIG_RTOL",
+    "cond_limit",
+    "EIG_ERROR_FACTOR",
     "value_matrix",
     "state_covariance",
     "residual",
@@ -37,8 +46,29 @@ __all__ = [
 ]
 
 #: Largest eigenvector condition number for which the eigenbasis contraction
-#: of Lambda is trusted; its rounding error grows like COND_MAX * eps.
+#: of Lambda is trusted in float64; its rounding error grows like cond(W) * eps
+#: (W the eigenvector matrix), times a modest factor (about 20 measured).
 COND_MAX = 1e4
+
+#: Largest ``cond(W) * eps`` for which the eigenbasis contraction is used
+#: in any dtype: with it the contraction's own error stays near
+#: ``20 * EIG_RTOL = 2e-4``, well inside float32's 1e-2 bound.
+EIG_RTOL = 1e-5
+
+
+#: Measured factor of the eigenbasis contraction's relative error, ``EIG_ERROR_FACTOR * cond(W) * eps``
+#: (book/accuracy.ipynb); with :data:`EIG_RTOL` it stays below ``2e-4`` in any dtype.
+EIG_ERROR_FACTOR = 20.0
+
+
+def cond_limit(dtype, cond_max=COND_MAX):
+    """Eigenvector condition up to which Lambda is contracted in the eigenbasis, for ``dtype``.
+
+    ``min(cond_max, EIG_RTOL / eps)``: 1e4 in float64 (unchanged), 84 in float32.
+    Beyond it :func:`transition_term` uses the directional solves, whose error
+    does not grow with ``cond(W)``.
+    """
+    return min(cond_max, EIG_RTOL / torch.finfo(dtype).eps)
 
 
 def _sym(X):
@@ -120,11 +150,17 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     ``K[i, j]`` is entry ``(j, l)`` of ``V Z_ik V^{-1} Acl Sigma``, where
     ``Z_ik = kappa * (beta_k rho_i') + diag(kappa (rho_i * beta_k))``: the two
     terms come from ``dP`` and its transpose. Falls back to batched
-    directional solves when ``cond(V) > cond_max``.
+    directional solves when ``cond(V) > cond_limit(dtype, cond_max)`` (1e4 in
+    float64, 84 in float32; see :func:`cond_limit`).
+
+    Accuracy: the eigenbasis contraction has relative error up to about
+    ``EIG_ERROR_FACTOR cond(V) eps`` (20 cond(V) eps, at most 4.4e-11 in float64
+    and 2e-4 in float32 below the limits); the directional path's error follows the Stein
+    solves' (``condition * eps``, see :class:`lqrlib.linalg.SteinSolver`).
     """
     m, n = E.shape
     lam, V = torch.linalg.eig(Acl)
-    if float(torch.linalg.cond(V)) > cond_max:
+    if float(torch.linalg.cond(V)) > cond_limit(E.dtype, cond_max):
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
     c = V.dtype
     Vinv = torch.linalg.inv(V)

@@ -101,3 +101,87 @@ def test_iteration_cost_shapes():
     cost = experiments.iteration_cost([6, 10], rules=("natural", "newton"), repeats=1)
     assert set(cost) == {"natural", "newton"}
     assert all(len(v) == 2 and all(t > 0 for t in v) for v in cost.values())
+
+
+# -- where the fixed unit Newton step fails ------------------------------------
+
+
+def test_newton_spread_sweep_matches_an_independent_newton_step():
+    lqr = systems.shear_building(n_stories=4)
+    K_star = lqr.optimal_gain()
+    sw = experiments.newton_spread_sweep(lqr, (0.02, 0.3), starts=4, iterations=10)
+    assert sw.distance.shape == (2, 4) and list(sw.found) == [4, 4]
+    for i in range(2):
+        for j, K0 in enumerate(sw.starts[i]):
+            assert lqr.is_stabilizing(K0)
+            # the literal Kronecker forms (Eqs 16, 19, 21-23), not the structured ones the sweep uses
+            H = lqr.hessian(K0, method="kronecker")
+            g = lqr.grad(K0)
+            lam = torch.linalg.eigvalsh(H)
+            assert sw.min_eig[i, j] == pytest.approx(float(lam[0]), rel=1e-8, abs=1e-10 * float(lam.abs().max()))
+            d0 = float(torch.linalg.matrix_norm(K0 - K_star))
+            assert sw.distance[i, j] == pytest.approx(d0, rel=1e-12)
+            if lam[0] > 0:  # undamped Newton step
+                D = -torch.linalg.solve(H, g).reshape(lqr.n, lqr.m).T
+                assert sw.step_ratio[i, j] == pytest.approx(float(D.norm()) / d0, rel=1e-6)
+                assert sw.first_leaves[i, j] == (not lqr.is_stabilizing(K0 + D))
+                # the bound the class docstring states: |K0 + D - K*| <= model_error |K0 - K*|
+                assert float((K0 + D - K_star).norm()) <= sw.model_error[i, j] * d0 * (1 + 1e-9)
+    # the run either left the set or stayed stabilizing to its end
+    assert np.all(sw.run_leaves | np.isfinite(sw.final_error))
+    assert sw.share_leaving().shape == (2,) and len(sw.rows()) == 2
+
+
+def test_newton_spread_sweep_relative_scale_and_fewer_starts():
+    lqr = systems.shear_building(n_stories=3)
+    sw = experiments.newton_spread_sweep(lqr, (0.1,), relative=True, starts=3, iterations=5)
+    assert sw.scales[0] == pytest.approx(0.1 * sw.K_star_norm / math.sqrt(lqr.m * lqr.n), rel=1e-12)
+    d = sw.distance[0]
+    assert np.all(d < 10 * 0.1 * sw.K_star_norm)
+    # far too wide: no stabilizing start in 3 draws, reported as NaN, not as a number
+    far = experiments.newton_spread_sweep(lqr, (1e6,), starts=2, max_draws=3)
+    assert far.found[0] == 0 and math.isnan(far.share_leaving()[0]) and math.isnan(far.median_step_ratio()[0])
+    with pytest.raises(LQRInputError, match="spreads"):
+        experiments.newton_spread_sweep(lqr, (0.1, -1.0))
+    with pytest.raises(LQRInputError, match="spreads"):
+        experiments.newton_spread_sweep(lqr, ())
+    with pytest.raises(LQRInputError, match="starts"):
+        experiments.newton_spread_sweep(lqr, (0.1,), starts=0)
+
+
+def test_slicot_building_is_nearly_quadratic_for_newton():
+    # |B|_F ~ 1.3e-4: near K* a unit Newton step lands on K* (step ratio 1) and never leaves the set
+    lqr = systems.slicot_building()
+    sw = experiments.newton_spread_sweep(lqr, (0.02, 0.5), starts=3, iterations=8)
+    assert np.all(sw.definite) and not sw.run_leaves.any() and not sw.first_leaves.any()
+    assert np.all(np.abs(sw.step_ratio - 1) < 0.01), sw.step_ratio
+    assert np.all(sw.final_error < 1e-10)
+
+
+def test_reference_gains_value_iteration_and_scipy():
+    r = experiments.reference_gains(sizes=(8, 48), max_iter=5000)
+    # n = 8: value iteration meets its test and agrees with scipy; both stabilizing
+    assert r.vi_stopped(0) and r.vi_change[0] <= 1e-14 and r.vi_rho[0] < 1 and r.scipy_rho[0] < 1
+    assert r.gain_gap[0] < 1e-10 and r.optimal_gain_error[0] == ""
+    lqr = systems.random_system(8, 1, 8)
+    assert r.vi_rho[0] == pytest.approx(lqr.spectral_radius(lqr.optimal_gain()), rel=1e-10)
+    # n = 48: no reference is stabilizing in float64, and optimal_gain says so instead of returning a gain
+    assert not r.vi_stopped(1) and r.vi_rho[1] > 1 and r.scipy_rho[1] > 1
+    assert r.optimal_gain_error[1] != ""
+    with pytest.raises(LQRInputError, match="max_iter"):
+        experiments.reference_gains(sizes=(8,), max_iter=0)
+
+
+def test_seconds_per_update_counts_moving_updates_only():
+    lqr = systems.slicot_building()
+    comp = experiments.building_comparison(lqr=lqr, rules=("newton", "gauss_newton"), starts=2, iterations=12)
+    # Gauss-Newton with step 0.5 moves K at every update: the plain average
+    gn = comp.seconds_per_update("gauss_newton")
+    plain = np.mean([h.time[-1] / h.iterations for h in comp.histories["gauss_newton"]])
+    assert gn == pytest.approx(plain, rel=1e-12)
+    # Newton: the average over the updates up to the last one that moved K
+    expect = []
+    for h in comp.histories["newton"]:
+        k = max(i + 1 for i in range(h.iterations) if (h.gains[i + 1] - h.gains[i]).abs().max() > 0)
+        expect.append(h.time[k] / k)
+    assert comp.seconds_per_update("newton") == pytest.approx(np.mean(expect), rel=1e-12)

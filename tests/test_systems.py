@@ -13,6 +13,7 @@ import torch
 
 from lqrlib import systems
 from lqrlib.systems import (
+    SLICOT_BUILD_FILE,
     BuildingModel,
     building,
     load_slicot,
@@ -22,13 +23,13 @@ from lqrlib.systems import (
     scalar,
     shear_building,
     shear_building_model,
+    slicot_building,
     zoh,
 )
 
-SLICOT_BUILD = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "slicot_build.mat"
-needs_slicot = pytest.mark.skipif(
-    not SLICOT_BUILD.exists(), reason=f"SLICOT file not available at {SLICOT_BUILD}"
-)
+# the shared data folder beside the repository, when it exists (only to compare the shipped copy)
+SHARED_SLICOT_BUILD = Path(__file__).resolve().parents[2] / "shared/data/slicot_build.mat"
+SLICOT_BUILD = SLICOT_BUILD_FILE
 
 
 def np_(t):
@@ -488,7 +489,44 @@ def test_shear_building_rejects_bad_input(kwargs, match):
 # ---------------------------------------------------------------------------
 
 
-@needs_slicot
+def test_slicot_build_file_ships_inside_the_package():
+    pkg = Path(systems.__file__).resolve().parents[1]
+    assert SLICOT_BUILD.is_file() and pkg in SLICOT_BUILD.parents
+    assert (SLICOT_BUILD.parent / "README.md").is_file()
+    # no library code reads the shared folder
+    for src in pkg.rglob("*.py"):
+        assert "shared/data" not in src.read_text() and "../shared" not in src.read_text(), src
+
+
+@pytest.mark.skipif(not SHARED_SLICOT_BUILD.is_file(), reason="no shared data folder beside the repository")
+def test_shipped_slicot_file_is_the_shared_one():
+    assert SLICOT_BUILD.read_bytes() == SHARED_SLICOT_BUILD.read_bytes()
+
+
+def test_slicot_building_needs_no_path():
+    lqr = slicot_building()
+    ref = load_slicot(SLICOT_BUILD)
+    assert (lqr.n, lqr.m) == (48, 1) and lqr.gamma == 0.99
+    assert torch.equal(lqr.A, ref.A) and torch.equal(lqr.B, ref.B)
+    via = building("slicot", gamma=0.9)
+    assert via.gamma == 0.9 and torch.equal(via.A, lqr.A)
+    assert slicot_building(ts=0.02).A.ne(lqr.A).any()
+    with pytest.raises(ValueError, match="gamma"):
+        slicot_building(gamma=1.5)
+    with pytest.raises(ValueError, match="takes no path"):
+        slicot_building(path="x.mat")
+
+
+def test_slicot_building_nearly_quadratic_scale():
+    # |B|_F ~ 1.3e-4 after ZOH at 0.01 s: the input barely moves the state per sample
+    lqr = slicot_building()
+    b = float(torch.linalg.matrix_norm(lqr.B))
+    assert 1e-4 < b < 2e-4, b
+    # zero-order hold of a small step: B_d ~ ts B_c
+    _, B_c, _ = read_slicot(SLICOT_BUILD)
+    assert abs(b / (0.01 * np.linalg.norm(B_c)) - 1) < 0.05
+
+
 def test_slicot_build_file():
     A, B, C = read_slicot(SLICOT_BUILD)
     assert A.shape == (48, 48) and B.shape == (48, 1) and C.shape == (1, 48)
@@ -505,7 +543,6 @@ def test_slicot_build_file():
     assert lqr.is_stabilizing(torch.zeros(1, 48, dtype=torch.float64))
 
 
-@needs_slicot
 def test_building_dispatch_to_slicot():
     lqr = building(SLICOT_BUILD, gamma=0.9, sigma_w=0.5)
     assert lqr.n == 48 and lqr.gamma == 0.9
@@ -566,3 +603,41 @@ def test_load_slicot_mismatched_shapes(tmp_path):
 def test_public_names():
     for name in systems.__all__:
         assert hasattr(systems, name), name
+
+
+# ---------------------------------------------------------------------------
+# ground motion
+# ---------------------------------------------------------------------------
+
+
+def test_ground_input_matrix_is_the_noise_channel_of_the_building():
+    E = systems.ground_input_matrix(ts=0.01)
+    lqr = shear_building(ground_accel_var=1.0, noise_floor=0.0)
+    np.testing.assert_allclose(np_(lqr.Sigma_w), E @ E.T, rtol=1e-12, atol=1e-15)
+    model = shear_building_model()
+    # zero-order hold of a short sample: E_d = ts E_c + O(ts^2); the drift rate of story 1 only to first order
+    # (the stiff, heavily damped modes make the O(ts^2) term a few per cent here)
+    np.testing.assert_allclose(E[24, 0], 0.01 * model.E_c[24, 0], rtol=0.1)
+    assert abs(E[24, 0]) > 10 * np.abs(np.delete(E[24:, 0], 0)).max()
+
+
+def test_synthetic_ground_motion_properties():
+    t, a = systems.synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=1)
+    assert t.shape == a.shape == (2000,) and t[1] - t[0] == pytest.approx(0.01)
+    assert np.abs(a).max() == pytest.approx(3.0, rel=1e-12)
+    t2, a2 = systems.synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=1)
+    np.testing.assert_array_equal(a, a2)
+    assert not np.array_equal(a, systems.synthetic_ground_motion(seed=2)[1])
+    # envelope: quiet at the start and after the decay, strongest in the strong-motion phase
+    rms = lambda lo, hi: float(np.sqrt(np.mean(a[(t >= lo) & (t < hi)] ** 2)))
+    assert rms(0, 0.5) < 0.2 * rms(2, 10) and rms(17, 20) < 0.2 * rms(2, 10)
+    # Kanai-Tajimi: the spectrum of the strong phase is centred near omega_g / (2 pi) = 2.5 Hz
+    seg = a[(t >= 2) & (t < 10)]
+    f = np.fft.rfftfreq(seg.size, 0.01)
+    p = np.abs(np.fft.rfft(seg)) ** 2
+    centroid = float((f * p).sum() / p.sum())
+    assert 1.0 < centroid < 6.0, centroid
+    with pytest.raises(ValueError, match="pga"):
+        systems.synthetic_ground_motion(pga=-1.0)
+    with pytest.raises(ValueError, match="duration"):
+        systems.synthetic_ground_motion(duration=0.01, ts=0.01)

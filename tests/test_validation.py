@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import LQR, LQRInputError, NoStabilizingGainError, NotStabilizingError, kronecker
+from lqrlib import LQR, LQRInputError, NoStabilizingGainError, NotStabilizingError, RiccatiAccuracyError, kronecker
 from lqrlib.riccati import optimal_gain, value_iteration
 
 N, M = 3, 2
@@ -244,7 +244,7 @@ def test_value_iteration_arguments():
         value_iteration(lqr, rtol=-1.0)
     with pytest.raises(LQRInputError, match="max_iter must be a positive integer, got 0"):
         value_iteration(lqr, max_iter=0)
-    with pytest.raises(NoStabilizingGainError, match=r"value iteration did not converge.*after 2 iterations"):
+    with pytest.raises(RiccatiAccuracyError, match=r"value iteration did not converge.*after 2 iterations"):
         value_iteration(lqr, max_iter=2)
 
 

@@ -326,3 +326,92 @@ def shear_building(
     )
 
 
+
+
+# ---------------------------------------------------------------------------
+# ground motion
+# ---------------------------------------------------------------------------
+
+
+def ground_input_matrix(ts=0.01, **model_kwargs):
+    """Discrete ground-acceleration input ``E_d`` of the shear building.
+
+    The same zero-order hold as :func:`shear_building` (input and ground
+    acceleration held over each sample), so that with ``a_g`` in m/s^2 the
+    disturbance of ``x_{t+1} = A x_t + B u_t + w_t`` is ``w_t = E_d a_{g,t}``.
+
+    Parameters
+    ----------
+    ts : float
+        Sample time in s, positive.
+    **model_kwargs
+        Passed to :func:`shear_building_model`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (2N, 1)
+    """
+    ts = check_positive_float(ts, "ts")
+    model = shear_building_model(**model_kwargs)
+    _, BE_d = zoh(model.A_c, np.hstack([model.B_c, model.E_c]), ts)
+    return BE_d[:, 1:]
+
+
+def synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=0, omega_g=15.6, zeta_g=0.6,
+                            rise=2.0, strong=8.0, decay=0.4):
+    """A synthetic earthquake record: Kanai-Tajimi filtered white noise in an envelope.
+
+    White noise (``numpy.random.default_rng(seed)``) drives the Kanai-Tajimi
+    soil filter ``x'' + 2 zeta_g omega_g x' + omega_g^2 x = -n(t)``, whose
+    absolute acceleration ``-(2 zeta_g omega_g x' + omega_g^2 x)`` is the
+    stationary ground acceleration (Kanai 1957, Tajimi 1960; ``omega_g =
+    15.6`` rad/s and ``zeta_g = 0.6`` are the usual firm-soil values). It is
+    shaped by the envelope of Jennings, Housner and Tsai (1968): ``(t /
+    rise)^2`` while rising, 1 for ``strong`` seconds, then ``exp(-decay (t -
+    rise - strong))``, and scaled so its peak is ``pga``. It is a stand-in:
+    no recorded accelerogram ships with the book.
+
+    Parameters
+    ----------
+    duration, ts : float
+        Length of the record and its sample time, s, positive.
+    pga : float
+        Peak ground acceleration, m/s^2, positive (3 m/s^2 is about 0.3 g).
+    seed : int
+        Seed of the white noise.
+    omega_g, zeta_g : float
+        Soil-filter frequency (rad/s) and damping ratio, positive.
+    rise, strong, decay : float
+        Envelope: rise time (s), strong-motion duration (s), decay rate (1/s).
+
+    Returns
+    -------
+    t, a_g : numpy.ndarray, shape (steps,)
+        Times ``k ts`` and the ground acceleration in m/s^2, ``steps =
+        round(duration / ts)``.
+    """
+    duration = check_positive_float(duration, "duration")
+    ts = check_positive_float(ts, "ts")
+    pga = check_positive_float(pga, "pga")
+    omega_g = check_positive_float(omega_g, "omega_g")
+    zeta_g = check_positive_float(zeta_g, "zeta_g")
+    rise = check_positive_float(rise, "rise")
+    strong = check_positive_float(strong, "strong", allow_zero=True)
+    decay = check_positive_float(decay, "decay")
+    steps = int(round(duration / ts))
+    if steps < 2:
+        raise LQRInputError(f"duration must span at least 2 samples of ts = {ts}, got {duration}")
+    rng = np.random.default_rng(seed)
+    noise = rng.standard_normal(steps) / np.sqrt(ts)  # unit-intensity white noise, held per sample
+    A_c = np.array([[0.0, 1.0], [-omega_g**2, -2 * zeta_g * omega_g]])
+    A_d, B_d = zoh(A_c, np.array([[0.0], [-1.0]]), ts)
+    x = np.zeros(2)
+    out = np.empty(steps)
+    for k in range(steps):
+        out[k] = -(omega_g**2 * x[0] + 2 * zeta_g * omega_g * x[1])
+        x = A_d @ x + B_d[:, 0] * noise[k]
+    t = ts * np.arange(steps)
+    env = np.where(t < rise, (t / rise) ** 2,
+                   np.where(t < rise + strong, 1.0, np.exp(-decay * (t - rise - strong))))
+    a = env * out
+    return t, a * (pga / np.abs(a).max())

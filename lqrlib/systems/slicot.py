@@ -1,4 +1,10 @@
-"""SLICOT benchmark files, read and discretized."""
+"""SLICOT benchmark files, read and discretized.
+
+The SLICOT ``build`` benchmark (Los Angeles University Hospital, 48 states,
+1 input) ships with the package as ``lqrlib/data/slicot_build.mat``;
+:func:`slicot_building` loads it with no path (see ``lqrlib/data/README.md``
+for its source and licence).
+"""
 
 from __future__ import annotations
 
@@ -14,6 +20,9 @@ from .._validation import check_gamma, check_positive_float
 from ..errors import LQRInputError
 from ._common import _make_lqr, _matrix, zoh
 from .shear import shear_building
+
+#: The SLICOT ``build`` benchmark file shipped with the package.
+SLICOT_BUILD_FILE = Path(__file__).resolve().parents[1] / "data" / "slicot_build.mat"
 
 # ---------------------------------------------------------------------------
 # SLICOT benchmark files
@@ -110,15 +119,46 @@ def load_slicot(path, ts=0.01, gamma=0.99, Q=None, R=None, sigma_w=1.0, sigma0=1
     return _make_lqr(A_d, B_d, Q, R, sigma0 * np.eye(n), sigma_w * np.eye(n), gamma)
 
 
+def slicot_building(**kwargs):
+    """The SLICOT ``build`` benchmark shipped with the package, as a discounted LQR.
+
+    The Los Angeles University Hospital building of Antoulas, Sorensen and
+    Gugercin (2001), from the benchmark collection of Chahlaoui and Van Dooren
+    (2005) distributed with SLICOT (BSD licence): 48 states, 1 input, given
+    in continuous time. The file is ``lqrlib/data/slicot_build.mat``; no path
+    is needed.
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :func:`load_slicot` (``ts``, ``gamma``, ``Q``, ``R``,
+        ``sigma_w``, ``sigma0``); the defaults are zero-order hold at 0.01 s,
+        ``gamma = 0.99``, ``Q = I``, ``R = I``, ``Sigma_w = Sigma0 = I``.
+
+    Returns
+    -------
+    LQR
+
+    Raises
+    ------
+    LQRInputError
+        A ``ValueError``: if an argument is invalid.
+    """
+    if "path" in kwargs:
+        raise LQRInputError("slicot_building takes no path; use load_slicot(path) for other files")
+    return load_slicot(SLICOT_BUILD_FILE, **kwargs)
+
+
 def building(source="shear", **kwargs):
     """The building benchmark, from first principles or from a SLICOT file.
 
     Parameters
     ----------
-    source : {"shear"} or str or os.PathLike
-        ``"shear"`` (default, needs no data file) builds
-        :func:`shear_building`; anything else is taken as the path of a SLICOT
-        ``.mat`` file for :func:`load_slicot`.
+    source : {"shear", "slicot"} or str or os.PathLike
+        ``"shear"`` (default) builds :func:`shear_building`; ``"slicot"``
+        loads the shipped SLICOT ``build`` benchmark (:func:`slicot_building`);
+        anything else is taken as the path of a SLICOT ``.mat`` file for
+        :func:`load_slicot`.
     **kwargs
         Passed to the chosen constructor.
 
@@ -128,7 +168,9 @@ def building(source="shear", **kwargs):
     """
     if isinstance(source, str) and source == "shear":
         return shear_building(**kwargs)
+    if isinstance(source, str) and source == "slicot":
+        return slicot_building(**kwargs)
     if not isinstance(source, (str, os.PathLike)):
-        raise LQRInputError(f'source must be "shear" or a path to a .mat file, got {source!r}')
+        raise LQRInputError(f'source must be "shear", "slicot" or a path to a .mat file, got {source!r}')
     return load_slicot(source, **kwargs)
 

@@ -115,14 +115,9 @@ def draw_starts(lqr, K_star, count, scale, seed, max_draws=500):
     count = check_positive_int(count, "count")
     scale = check_positive_float(scale, "scale")
     max_draws = check_positive_int(max_draws, "max_draws")
-    gen = torch.Generator().manual_seed(seed)
-    starts = []
-    for _ in range(max_draws):
-        K0 = K_star + scale * torch.randn(lqr.m, lqr.n, generator=gen, dtype=lqr.dtype)
-        if lqr.is_stabilizing(K0):
-            starts.append(K0)
-            if len(starts) == count:
-                return starts
+    starts = _stabilizing_draws(lqr, K_star, count, scale, seed, max_draws)
+    if len(starts) == count:
+        return starts
     raise LQRInputError(
         f"only {len(starts)} of {count} starts were gamma-stabilizing in max_draws = {max_draws} draws"
     )
@@ -491,6 +486,7 @@ class SpreadSweep:
         step lands at ``K0 + D`` with ``|K0 + D - K*|_F <= model_error
         |K0 - K*|_F``, since ``K0 + D - K* = -Hess^{-1} (grad J - Hess
         vec(K0 - K*))``: below 1 the step gets closer to ``K*``.
+
     ``min_eig_star`` is ``lambda_min(Hess(K*))``; ``starts[i]`` lists the
     starting gains of spread ``i``.
     """
@@ -556,6 +552,8 @@ class SpreadSweep:
 
 
 def _stabilizing_draws(lqr, K_star, count, scale, seed, max_draws):
+    """Up to ``count`` gamma-stabilizing draws ``K* + scale randn`` from ``seed`` (fewer if
+    ``max_draws`` runs out)."""
     gen = torch.Generator().manual_seed(seed)
     out = []
     for _ in range(max_draws):

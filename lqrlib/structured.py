@@ -143,34 +143,34 @@ def _transition_by_directions(stein, B, Acl, Sigma, E, gamma):
 def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     """Lambda of Eqs 21-23 as an ``mn x mn`` matrix, in ``O(m^2 n^3)``.
 
-    With ``Acl = V diag(lam) V^{-1}``, ``beta_k = V^{-1} b_k``,
-    ``rho_i = V' e_i`` (``e_i`` the i-th row of E) and
-    ``kappa_pq = 1 / (1 - gamma lam_p lam_q)``, the block of
+    With ``Acl = U diag(lam) U^{-1}``, ``beta_k = U^{-1} b_k``,
+    ``rho_i = U' e_i`` (``e_i`` the i-th row of E) and
+    ``Omega_pq = 1 / (1 - gamma lam_p lam_q)``, the block of
     ``L = (Sigma Acl' kron B') dvec(P)/dtheta`` that couples ``K[k, l]`` with
-    ``K[i, j]`` is entry ``(j, l)`` of ``V Z_ik V^{-1} Acl Sigma``, where
-    ``Z_ik = kappa * (beta_k rho_i') + diag(kappa (rho_i * beta_k))``: the two
+    ``K[i, j]`` is entry ``(j, l)`` of ``U Z_ik U^{-1} Acl Sigma``, where
+    ``Z_ik = Omega * (beta_k rho_i') + diag(Omega (rho_i * beta_k))``: the two
     terms come from ``dP`` and its transpose. Falls back to batched
-    directional solves when ``cond(V) > cond_limit(dtype, cond_max)`` (1e4 in
+    directional solves when ``cond(U) > cond_limit(dtype, cond_max)`` (1e4 in
     float64, 84 in float32; see :func:`cond_limit`).
 
     Accuracy: the eigenbasis contraction has relative error up to about
-    ``EIG_ERROR_FACTOR cond(V) eps`` (20 cond(V) eps, at most 4.4e-11 in float64
+    ``EIG_ERROR_FACTOR cond(U) eps`` (20 cond(U) eps, at most 4.4e-11 in float64
     and 2e-4 in float32 below the limits); the directional path's error follows the Stein
     solves' (``condition * eps``, see :class:`lqrlib.linalg.SteinSolver`).
     """
     m, n = E.shape
-    lam, V = torch.linalg.eig(Acl)
-    if float(torch.linalg.cond(V)) > cond_limit(E.dtype, cond_max):
+    lam, U = torch.linalg.eig(Acl)
+    if float(torch.linalg.cond(U)) > cond_limit(E.dtype, cond_max):
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
-    c = V.dtype
-    Vinv = torch.linalg.inv(V)
-    kappa = 1 / (1 - gamma * lam[:, None] * lam[None, :])
-    beta = (Vinv @ B.to(c)).mT  # (m, n): row k is beta_k
-    rho = (V.mT @ E.mT.to(c)).mT  # (m, n): row i is rho_i
-    Mhat = Vinv @ (Acl @ Sigma).to(c)
-    Z = kappa * (beta[None, :, :, None] * rho[:, None, None, :])  # [i, k, p, q]
-    Z = Z + torch.diag_embed((rho[:, None, :] * beta[None, :, :]) @ kappa)
-    L4 = (V @ Z @ Mhat).real  # [i, k, j, l]
+    c = U.dtype
+    Uinv = torch.linalg.inv(U)
+    Omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])
+    beta = (Uinv @ B.to(c)).mT  # (m, n): row k is beta_k
+    rho = (U.mT @ E.mT.to(c)).mT  # (m, n): row i is rho_i
+    Mhat = Uinv @ (Acl @ Sigma).to(c)
+    Z = Omega * (beta[None, :, :, None] * rho[:, None, None, :])  # [i, k, p, q]
+    Z = Z + torch.diag_embed((rho[:, None, :] * beta[None, :, :]) @ Omega)
+    L4 = (U @ Z @ Mhat).real  # [i, k, j, l]
     # vec index of K[i, j] is i + j*m: rows (l, k) -> l*m + k, columns (j, i).
     L = L4.permute(3, 1, 2, 0).reshape(n * m, n * m)
     return -2 * (L + L.mT)

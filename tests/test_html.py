@@ -7,7 +7,7 @@ DevTools protocol and checks that
 * MathJax typeset every formula: pages whose source has math have typeset
   nodes, no raw ``$$``, ``\\(`` or ``\\[`` is left in the text, and there is
   no MathJax error node;
-* every image loaded;
+* every image loaded and has alt text that is not a file name;
 * nothing was logged to the console as an error and no script threw;
 * no request left ``file://`` (the book must render offline);
 * the page fits its width: no horizontal scrolling of the whole page, and no
@@ -173,6 +173,9 @@ _INSPECT = r"""
     mathErrors: document.querySelectorAll('mjx-merror, [data-mjx-error]').length,
     raw,
     brokenImages: imgs.filter(i => !(i.naturalWidth > 0)).map(i => i.getAttribute('src')),
+    // a figure's alt text must say what it shows, not repeat the file name
+    badAlt: imgs.filter(i => !(i.alt || '').trim() || /\.(png|svg|jpe?g|gif)$|jupyter_execute|_images\//i.test(i.alt))
+                .map(i => i.getAttribute('src')),
     pageWidth: document.documentElement.scrollWidth,
     viewWidth: window.innerWidth,
     wide,
@@ -217,6 +220,8 @@ def _problems(info, events):
         bad.append(f"raw TeX delimiters left in the text: {info['raw']}")
     if info["brokenImages"]:
         bad.append(f"images that did not load: {info['brokenImages']}")
+    if info["badAlt"]:
+        bad.append(f"images whose alt text is empty or a file name: {info['badAlt']}")
     if info["pageWidth"] > info["viewWidth"] + 1:
         bad.append(f"page scrolls sideways: {info['pageWidth']} px wide in a {info['viewWidth']} px window")
     for t in info["wide"]:

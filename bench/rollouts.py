@@ -19,30 +19,23 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
 import time
 
-_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if _ROOT not in sys.path:
-    sys.path.insert(0, _ROOT)
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_ROOT = os.path.dirname(_HERE)
+for _p in (_ROOT, _HERE):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
 
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from _common import median_time  # noqa: E402
 from lqrlib import sampling, systems  # noqa: E402
 
 HORIZON = 20
 MAX_ENTRIES = 2**24
-
-
-def _median_time(fn, repeats):
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
 
 
 def _system(n):
@@ -62,7 +55,7 @@ def throughput(sizes, batches, repeats):
                 print(f"{n:>4} {N:>9} {'skipped (memory cap 2^24 entries)':>24}")
                 continue
             gen = torch.Generator().manual_seed(0)
-            t = _median_time(lambda: sampling.rollout(lqr, K, N, HORIZON, gen), repeats)
+            t, _, _ = median_time(lambda: sampling.rollout(lqr, K, N, HORIZON, gen), repeats, warmup=0)
             print(f"{n:>4} {N:>9} {t:>9.4f} {N * HORIZON / t:>14.3e}")
 
 
@@ -103,7 +96,7 @@ def zeroth_order(rollouts, loop_rollouts, repeats):
         nonlocal est
         est = sampling.zeroth_order_gradient(lqr, K, rollouts // 2, 0.05, HORIZON, gen)
 
-    t_b = _median_time(batched, repeats)
+    t_b, _, _ = median_time(batched, repeats, warmup=0)
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
     g_loop = _loop_zeroth_order(lqr, K, loop_rollouts // 2, 0.05, rng)

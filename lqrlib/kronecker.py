@@ -204,10 +204,10 @@ def reference(lqr, K, dps=50):
 def margin_system(margin, cond=1.0, n=3, m=1, seed=0, gamma=0.9):
     """A test problem whose closed loop at ``K = 0`` has a chosen stability margin and eigenvector condition.
 
-    ``A = W diag(lam) W^{-1}`` with real eigenvalues ``lam`` spread in
+    ``A = U diag(lam) U^{-1}`` with real eigenvalues ``lam`` spread in
     ``[0.3, 1 - margin] / sqrt(gamma)`` (the largest exactly at
-    ``1 - margin``), ``W = U diag(s) U2'`` with random orthogonal ``U, U2``
-    and singular values ``s`` spread geometrically so that ``cond(W) = cond``.
+    ``1 - margin``), ``U = O1 diag(s) O2'`` with random orthogonal ``O1, O2``
+    and singular values ``s`` spread geometrically so that ``cond(U) = cond``.
     ``B`` random, ``Q = I``, ``R = I``, ``Sigma0 = Sigma_w = I``. Used by the
     accuracy tests and the accuracy chapter: ``1 - rho(sqrt(gamma) A) = margin``
     and K = 0 is gamma-stabilizing.
@@ -228,12 +228,12 @@ def margin_system(margin, cond=1.0, n=3, m=1, seed=0, gamma=0.9):
     if not margin < 0.7 or cond < 1:
         raise LQRInputError(f"expected 0 < margin < 0.7 and cond >= 1, got margin={margin}, cond={cond}")
     rng = np.random.default_rng(seed)
-    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    U2, _ = np.linalg.qr(rng.standard_normal((n, n)))
-    W = U @ np.diag(np.geomspace(1.0, 1.0 / cond, n)) @ U2.T
+    O1, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    O2, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    U = O1 @ np.diag(np.geomspace(1.0, 1.0 / cond, n)) @ O2.T
     lam = np.linspace(0.3, 1 - margin, n) / np.sqrt(gamma)
     lam[-1] = (1 - margin) / np.sqrt(gamma)
-    A = W @ np.diag(lam) @ np.linalg.inv(W)
+    A = U @ np.diag(lam) @ np.linalg.inv(U)
     B = rng.standard_normal((n, m))
     eye = np.eye(n)
     lqr = LQR(A, B, eye, np.eye(m), eye, eye, gamma)
@@ -254,7 +254,7 @@ def relative_errors(lqr, K, ref, dtype=torch.float64):
         ``cost``, ``grad``, ``hessian``, ``hvp`` (the Hessian applied to the
         all-ones direction, against ``ref['hessian']`` times it), the
         ``estimate`` (``ERROR_FACTOR * condition * eps`` of the Stein solves, or
-        ``EIG_ERROR_FACTOR * cond(W) * eps`` of the eigenbasis contraction if larger), ``path``
+        ``EIG_ERROR_FACTOR * cond(U) * eps`` of the eigenbasis contraction if larger), ``path``
         (``"doubling"`` or ``"schur"``), ``lambda_path`` (``"eigenbasis"`` or
         ``"directions"``) and ``warned`` (whether lqrlib warned).
     """
@@ -275,12 +275,12 @@ def relative_errors(lqr, K, ref, dtype=torch.float64):
     for w in caught:  # anything else is passed on
         if not issubclass(w.category, IllConditionedWarning):
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
-    W = torch.linalg.eig(low.at(Kl).Acl)[1]
-    cond_w = float(torch.linalg.cond(W))
-    out["cond_W"] = cond_w
-    out["lambda_path"] = "eigenbasis" if cond_w <= structured.cond_limit(dtype) else "directions"
+    U = torch.linalg.eig(low.at(Kl).Acl)[1]
+    cond_u = float(torch.linalg.cond(U))
+    out["cond_U"] = cond_u
+    out["lambda_path"] = "eigenbasis" if cond_u <= structured.cond_limit(dtype) else "directions"
     if out["lambda_path"] == "eigenbasis":  # the contraction's own error, for the Hessian
-        out["estimate"] = max(out["estimate"], structured.EIG_ERROR_FACTOR * cond_w * torch.finfo(dtype).eps)
+        out["estimate"] = max(out["estimate"], structured.EIG_ERROR_FACTOR * cond_u * torch.finfo(dtype).eps)
     return out
 
 

@@ -46,17 +46,17 @@ __all__ = [
 ]
 
 #: Largest eigenvector condition number for which the eigenbasis contraction
-#: of Lambda is trusted in float64; its rounding error grows like cond(W) * eps
-#: (W the eigenvector matrix), times a modest factor (about 20 measured).
+#: of Lambda is trusted in float64; its rounding error grows like cond(U) * eps
+#: (U the eigenvector matrix), times a modest factor (about 20 measured).
 COND_MAX = 1e4
 
-#: Largest ``cond(W) * eps`` for which the eigenbasis contraction is used
+#: Largest ``cond(U) * eps`` for which the eigenbasis contraction is used
 #: in any dtype: with it the contraction's own error stays near
 #: ``20 * EIG_RTOL = 2e-4``, well inside float32's 1e-2 bound.
 EIG_RTOL = 1e-5
 
 
-#: Measured factor of the eigenbasis contraction's relative error, ``EIG_ERROR_FACTOR * cond(W) * eps``
+#: Measured factor of the eigenbasis contraction's relative error, ``EIG_ERROR_FACTOR * cond(U) * eps``
 #: (book/accuracy.ipynb); with :data:`EIG_RTOL` it stays below ``2e-4`` in any dtype.
 EIG_ERROR_FACTOR = 20.0
 
@@ -66,7 +66,7 @@ def cond_limit(dtype, cond_max=COND_MAX):
 
     ``min(cond_max, EIG_RTOL / eps)``: 1e4 in float64 (unchanged), 84 in float32.
     Beyond it :func:`transition_term` uses the directional solves, whose error
-    does not grow with ``cond(W)``.
+    does not grow with ``cond(U)``.
     """
     return min(cond_max, EIG_RTOL / torch.finfo(dtype).eps)
 

@@ -14,8 +14,8 @@ Decisions, documented on the notation page:
   math is always $\\Sigma_0$.
 - `\\kappa` is a condition number only; a subscripted pair (`\\kappa_{pq}`) or
   a Hadamard product with it is a kernel, which is $\\Omega$.
-- `V` is a direction only; `V^{-1}`, `V^{-\\top}`, `V\\operatorname{diag}` and
-  `cond(V)` are the tell-tale signs of an eigenvector matrix, which is $U$.
+- `V` (and `W`) is a direction only; `V^{-1}`, `V^{-\\top}`, `V\\operatorname{diag}` and
+  `cond(V)` (likewise for `W`) are the tell-tale signs of an eigenvector matrix, which is $U$.
 """
 
 from __future__ import annotations
@@ -84,12 +84,14 @@ RULES = (
         good=(("markdown", r"$\kappa(H) = 10^3$, $\kappa = \mu_1/\mu_2$"), ("markdown", r"$\Omega\circ X$")),
     ),
     Rule(
-        "V used as an eigenvector matrix",
+        "V or W (directions) used as an eigenvector matrix",
         r"U \operatorname{diag}(\lambda) U^{-1}",
-        markdown=r"(?<![A-Za-z\\])V\s*\^\{?-(1|\\top)|(?<![A-Za-z\\])V\s*\\operatorname\{diag\}|cond\}?\s*\(V\)",
+        markdown=r"(?<![A-Za-z\\])[VW]\s*\^\{?-(1|\\top)|(?<![A-Za-z\\])[VW]\s*\\operatorname\{diag\}|cond\}?\$?\s*\(\s*[VW]\s*\)",
         bad=(("markdown", r"$A_K = V\operatorname{diag}(\lambda)V^{-1}$"), ("markdown", r"$X = V^{-\top} Y$"),
-             ("markdown", r"$\operatorname{cond}(V)$")),
-        good=(("markdown", r"direction $V$, $V^\top E$, $U^{-1}$"), ("markdown", r"$\operatorname{cond}(U)$")),
+             ("markdown", r"$\operatorname{cond}(V)$"), ("markdown", r"$A = W \operatorname{diag}(\lambda) W^{-1}$"),
+             ("markdown", r"$\operatorname{cond}(W)$")),
+        good=(("markdown", r"direction $V$, $V^\top E$, $U^{-1}$"), ("markdown", r"$\operatorname{cond}(U)$"),
+              ("markdown", r"directions $V$ and $W$, $\langle V, W\rangle$")),
     ),
     Rule(
         "residual written with the paper's letter S",

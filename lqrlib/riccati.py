@@ -11,15 +11,14 @@ Discounting is the undiscounted problem for the scaled pair
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 import scipy.linalg
 import torch
 
+from . import structured
 from ._validation import check_positive_float, check_positive_int
 from .errors import (
-    IllConditionedWarning,
     LQRInputError,
     NoStabilizingGainError,
     NotStabilizingError,
@@ -159,18 +158,16 @@ def riccati_solution(lqr):
 
 
 def _hewer_step(lqr, K):
-    """One Newton-Kleinman/Hewer step: P of the gain K (one Stein solve), or None if K is not stabilizing."""
+    """One Newton-Kleinman/Hewer step: P of the gain K (Eq 8, one Stein solve), or None if K is not stabilizing."""
     Acl = lqr.A - lqr.B @ K
     if not lqr.gamma**0.5 * spectral_radius(Acl) < 1:
         return None
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", IllConditionedWarning)
-            solver = SteinSolver(Acl, lqr.gamma, warn=False)
+        # warn=False: a polishing step is judged by the Riccati residual, not by a warning
+        solver = SteinSolver(Acl, lqr.gamma, warn=False)
     except NotStabilizingError:
         return None
-    P = solver.solve_adjoint(lqr.Q + K.mT @ lqr.R @ K)
-    return (P + P.mT) / 2
+    return structured.value_matrix(solver, lqr.Q, lqr.R, K)
 
 
 def polish(lqr, P, steps=4):

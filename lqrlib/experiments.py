@@ -506,10 +506,12 @@ class SpreadSweep:
     min_eig_star: float
     starts: list
 
+    def _share(self, a):
+        return np.array([a[i, :f].mean() if f else math.nan for i, f in enumerate(self.found)])
+
     def share_leaving(self, first=False):
         """Share of the found starts, per spread, whose unit Newton run (or first step) left the set."""
-        a = self.first_leaves if first else self.run_leaves
-        return np.array([a[i, : f].mean() if f else math.nan for i, f in enumerate(self.found)])
+        return self._share(self.first_leaves if first else self.run_leaves)
 
     def _median(self, a, mask=None):
         out = []
@@ -528,7 +530,7 @@ class SpreadSweep:
 
     def definite_share(self):
         """Share of the found starts, per spread, where the exact Hessian is positive definite."""
-        return np.array([self.definite[i, :f].mean() if f else math.nan for i, f in enumerate(self.found)])
+        return self._share(self.definite)
 
     @property
     def definite(self):

@@ -1,18 +1,17 @@
 """Shared helpers for the timing scripts in ``bench/``: the well-posed test
-family, the evaluation gain, a median timer, machine information and a
-log-log slope fit."""
+family, the evaluation gain, machine information and a table printer; the
+median timer and the log-log slope fit are :mod:`lqrlib.harness`'s."""
 
 from __future__ import annotations
 
 import os
 import platform
-import statistics
 import time
 
 import torch
 
 from lqrlib import systems
-from lqrlib.experiments import fit_exponent
+from lqrlib.harness import fit_exponent, median_time
 
 __all__ = [
     "FAMILY_DOC",
@@ -53,22 +52,6 @@ def evaluation_gain(lqr, g, rel=0.1):
             return Kstar + D, Kstar
         D = D / 2
     raise RuntimeError("no stabilizing perturbation of K*")
-
-
-def median_time(fn, repeats, warmup=1):
-    """Median wall time of ``fn()`` over ``repeats`` calls after ``warmup`` untimed calls.
-
-    Returns ``(median seconds, repeats, last result)``.
-    """
-    out = None
-    for _ in range(warmup):
-        out = fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), repeats, out
 
 
 def machine_info():

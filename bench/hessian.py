@@ -44,6 +44,7 @@ from _common import (  # noqa: E402
     well_posed,
 )
 from lqrlib import PolicyPoint, structured, vec  # noqa: E402
+from lqrlib.harness import proc_status_bytes  # noqa: E402
 from lqrlib.riccati import riccati_gain  # noqa: E402
 
 # The reconstruction's reported times of one exact Hessian (kronecker), n = 8..48.
@@ -136,11 +137,7 @@ def eig_cond(lqr, K):
 
 def _proc_status(field):
     """A ``kB`` field of /proc/self/status (Linux)."""
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith(field + ":"):
-                return int(line.split()[1])
-    raise OSError(field)
+    return proc_status_bytes(field) // 1024
 
 
 def child_main(argv):
@@ -171,7 +168,7 @@ def child_main(argv):
         out["finite"] = bool(torch.isfinite(H).all())
         del H
         if repeats > 0:
-            out["t_median"], out["repeats"], _ = median_time(lambda: structured_hessian(lqr, K), repeats, 0)
+            out["t_median"], out["repeats"], _ = median_time(lambda lqr=lqr, K=K: structured_hessian(lqr, K), repeats, 0)
         out["hwm_final_kb"] = max(out["hwm_setup_kb"], _proc_status("VmHWM"))
     else:
         out["hwm_final_kb"] = _proc_status("VmHWM")
@@ -199,7 +196,7 @@ def section1(cfg, results):
     print(f"\n[1] One exact Hessian at n = {n}, m = {m} ({n * m} parameters), fresh PolicyPoint each time")
     gs = float(torch.linalg.norm(PolicyPoint(lqr, Kstar, "structured").grad))
     gk = float(torch.linalg.norm(PolicyPoint(lqr, K, "structured").grad))
-    print(f"    check of K* (DARE): rho(sqrt(gamma) Acl*) = {lqr.spectral_radius(Kstar):.4f}, "
+    print(f"    check of K* (DARE): rho(sqrt(gamma) Acl*) = {lqr.discounted_radius(Kstar):.4f}, "
           f"|grad J(K*)| = {gs:.1e} vs |grad J(K)| = {gk:.1e} at the evaluation gain")
     print(f"    eigenvector condition number of Acl: {eig_cond(lqr, K):.3g} "
           f"(eigenbasis path used when <= {structured.COND_MAX:g})")
@@ -219,7 +216,7 @@ def section1(cfg, results):
         ["structured, 1 thread", fmt_t(ts1), rs1, 1, f"{tk / ts1:.0f}x"],
         ["kronecker", fmt_t(tk), rk, threads, "1x"],
     ]
-    print(table(["method", "median", "repeats", "threads", "kronecker / this"], rows))
+    print(table(["backend", "median", "repeats", "threads", "kronecker / this"], rows))
     if ts > 3 * ts1:
         print(f"    NOTE: {threads} threads is {ts / ts1:.0f}x slower than 1 thread: thread contention in the many")
         print("    small MKL calls (48 x 48 matmuls, LU, eig) when the machine is loaded; see bench/README.md")
@@ -245,12 +242,6 @@ def section1(cfg, results):
     results.update(s_48=ts, s_48_1t=ts1, k_48=tk, k_48_reps=rk, diff_48=d)
 
 
-def _timed(fn):
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
-
-
 def section2(cfg, results):
     print("\n[2] (one exact Hessian from scratch) / (Stein solves for P and Sigma alone), m = 1")
     print("    solves = fresh PolicyPoint's .P and .Sigma (SteinSolver construction included);")
@@ -271,14 +262,14 @@ def section2(cfg, results):
             fallback_hessian(lqr, K)
         tsv, th, tf, rh, rf = [], [], [], [], []
         for i in range(max(reps, fb_reps if with_fb else 0)):
-            a, _ = _timed(lambda: stein_solves(lqr, K))
+            a, _, _ = median_time(lambda lqr=lqr, K=K: stein_solves(lqr, K), 1, 0)
             if i < reps:
-                b, H = _timed(lambda: structured_hessian(lqr, K))
+                b, _, H = median_time(lambda lqr=lqr, K=K: structured_hessian(lqr, K), 1, 0)
                 tsv.append(a)
                 th.append(b)
                 rh.append(b / a)
             if with_fb and i < fb_reps:
-                c, Hf = _timed(lambda: fallback_hessian(lqr, K))
+                c, _, Hf = median_time(lambda lqr=lqr, K=K: fallback_hessian(lqr, K), 1, 0)
                 tf.append(c)
                 rf.append(c / a)
         row = [n, fmt_t(med(tsv)), fmt_t(med(th)), reps, f"{med(rh):.2f}"]
@@ -389,13 +380,13 @@ def section5(cfg, results):
             continue
         lqr, K, _ = system(n, 1)
         reps = cfg.reps_kron_small if n <= 32 else cfg.reps_kron48
-        t, r, _ = median_time(lambda: kronecker_hessian(lqr, K), reps, 1 if n <= 32 else cfg.warm_kron)
+        t, r, _ = median_time(lambda lqr=lqr, K=K: kronecker_hessian(lqr, K), reps, 1 if n <= 32 else cfg.warm_kron)
         kt.append((n, t, r))
     st = []
     for n in cfg.s_sizes:
         lqr, K, _ = system(n, 1)
         reps = cfg.reps_fast if n <= 128 else (cfg.reps_mid if n <= 256 else cfg.reps_slow)
-        t, r, _ = median_time(lambda: structured_hessian(lqr, K), reps, 1)
+        t, r, _ = median_time(lambda lqr=lqr, K=K: structured_hessian(lqr, K), reps, 1)
         st.append((n, t, r))
     rows = [[f"kronecker n = {n}", fmt_t(t), r] for n, t, r in kt]
     rows += [[f"structured n = {n}", fmt_t(t), r] for n, t, r in st]

@@ -1,4 +1,4 @@
-"""Draw the README's figure, book/_static/readme.png, from lqrlib's experiments.
+"""Draw the README's figure, book/_static/readme.png, from the book's protocols (book/protocols.py).
 
 Left: |K - K*| against iteration for the four update rules on the pendulum
 (the reconstruction's first start, Armijo line search). Right: the time of one
@@ -8,6 +8,7 @@ structured form (one thread, medians of three).
     PYTHONPATH=. .venv/bin/python bench/readme_figure.py
 """
 
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -16,16 +17,19 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import torch  # noqa: E402
 
-from lqrlib import experiments  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "book"))
+import protocols  # noqa: E402
 
-OUT = Path(__file__).resolve().parents[1] / "book" / "_static" / "readme.png"
+OUT = ROOT / "book" / "_static" / "readme.png"
 
 
 def main():
     torch.set_num_threads(1)
-    pend = experiments.pendulum_check(starts=1)
-    kron = experiments.hessian_timing([8, 16, 24, 32, 48], methods=("kronecker",), family="stable")
-    struct = experiments.hessian_timing([8, 16, 32, 64, 128, 256, 512], methods=("structured",), family="stable")
+    pend = protocols.pendulum_four_rules(starts=1)
+    kron = protocols.hessian_assembly_timing([8, 16, 24, 32, 48], backends=("kronecker",), family="stable")
+    struct = protocols.hessian_assembly_timing([8, 16, 32, 64, 128, 256, 512], backends=("structured",),
+                                               family="stable")
 
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
     for rule, hs in pend.histories.items():

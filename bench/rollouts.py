@@ -55,7 +55,7 @@ def throughput(sizes, batches, repeats):
                 print(f"{n:>4} {N:>9} {'skipped (memory cap 2^24 entries)':>24}")
                 continue
             gen = torch.Generator().manual_seed(0)
-            t, _, _ = median_time(lambda: sampling.rollout(lqr, K, N, HORIZON, gen), repeats, warmup=0)
+            t, _, _ = median_time(lambda lqr=lqr, K=K, N=N, gen=gen: sampling.rollout(lqr, K, N, HORIZON, gen), repeats, warmup=0)
             print(f"{n:>4} {N:>9} {t:>9.4f} {N * HORIZON / t:>14.3e}")
 
 

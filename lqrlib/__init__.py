@@ -22,11 +22,11 @@ from .errors import (
     RiccatiAccuracyError,
 )
 from .linalg import SteinSolver, commutation, solve_stein, solve_stein_kronecker, spectral_radius, unvec, vec
-from .lqr import LQR, METHODS, PolicyPoint
+from .lqr import BACKENDS, LQR, PolicyPoint
 
 __all__ = [
     "LQR",
-    "METHODS",
+    "BACKENDS",
     "PolicyPoint",
     "LQRInputError",
     "NotStabilizingError",

@@ -18,14 +18,13 @@ seconds on one core.
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ._validation import as_tensor, check_finite
-from .errors import IllConditionedWarning, LQRInputError, NotStabilizingError
+from .errors import LQRInputError, NotStabilizingError, collect_ill_conditioned
 from .linalg import unvec, vec
 from .lqr import LQR
 
@@ -46,10 +45,10 @@ class CurvatureAtlas:
     ----------
     k1, k2 : numpy.ndarray
         The grid axes, ``theta = vec(K) = (k1, k2)``.
-    spectral_radius : numpy.ndarray
+    discounted_radius : numpy.ndarray
         ``rho(sqrt(gamma) (A - B K))`` at every grid point.
     stabilizing : numpy.ndarray of bool
-        Where the gain is gamma-stabilizing (``spectral_radius < 1``).
+        Where the gain is gamma-stabilizing (``discounted_radius < 1``).
     cost : numpy.ndarray
         ``J(K)``.
     hessian_eigenvalues : numpy.ndarray, shape (len(k2), len(k1), 2)
@@ -73,7 +72,7 @@ class CurvatureAtlas:
 
     k1: np.ndarray
     k2: np.ndarray
-    spectral_radius: np.ndarray
+    discounted_radius: np.ndarray
     stabilizing: np.ndarray
     cost: np.ndarray
     hessian_eigenvalues: np.ndarray
@@ -168,24 +167,17 @@ def curvature_atlas(lqr, k1, k2):
 
     idx, costs, hess, gn, grads, gn_dirs, ill = [], [], [], [], [], [], []
     for i in np.flatnonzero(rho < 1):
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always", IllConditionedWarning)
+        with collect_ill_conditioned() as flagged:
             try:
                 pt = lqr.at(Ks[i])
                 values = (float(pt.cost), pt.hessian, pt.gauss_newton, pt.grad,
                           vec(-torch.linalg.solve(pt.G, pt.E)))
             except NotStabilizingError:  # the batched and the point's own test disagree at the edge
                 values = None
-        flagged = False
-        for w in caught:
-            if issubclass(w.category, IllConditionedWarning):
-                flagged = True
-            else:  # pass any other warning on
-                warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
         if values is None:
             continue
         idx.append(i)
-        ill.append(flagged)
+        ill.append(bool(flagged))
         for store, v in zip((costs, hess, gn, grads, gn_dirs), values):
             store.append(v)
     stab = np.zeros(K1.size, dtype=bool)
@@ -215,7 +207,7 @@ def curvature_atlas(lqr, k1, k2):
     return CurvatureAtlas(
         k1=k1,
         k2=k2,
-        spectral_radius=grid(rho),
+        discounted_radius=grid(rho),
         stabilizing=grid(stab),
         cost=grid(cost),
         hessian_eigenvalues=grid(eig_h),

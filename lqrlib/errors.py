@@ -6,12 +6,17 @@ about "bad input" can catch that one class. The one warning class,
 accurate than the documented bound (see :mod:`lqrlib.linalg`).
 """
 
+import contextlib
+import warnings
+
 __all__ = [
     "LQRInputError",
     "NotStabilizingError",
     "NoStabilizingGainError",
     "RiccatiAccuracyError",
     "IllConditionedWarning",
+    "not_stabilizing_message",
+    "collect_ill_conditioned",
 ]
 
 
@@ -58,3 +63,31 @@ class IllConditionedWarning(UserWarning):
     ``1 / (1 - rho(sqrt(gamma) Acl))`` near the discount boundary and like the
     square of the transient growth for non-normal closed loops.
     """
+
+
+def not_stabilizing_message(name, rho):
+    """The one message for a gain that is not gamma-stabilizing.
+
+    ``name`` is the argument (``"K"``, ``"K0"``, ...) and ``rho`` its
+    discounted radius ``rho(sqrt(gamma) (A - B K))``.
+    """
+    return f"{name} is not gamma-stabilizing: rho(sqrt(gamma) (A - B {name})) = {rho:.6g}, expected < 1"
+
+
+@contextlib.contextmanager
+def collect_ill_conditioned():
+    """Catch :class:`IllConditionedWarning` inside the block and report whether one was raised.
+
+    Yields a list that holds ``True`` once the block has emitted at least one
+    IllConditionedWarning (read it after the block); any other warning is
+    passed on unchanged.
+    """
+    flagged = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        yield flagged
+    if any(issubclass(w.category, IllConditionedWarning) for w in caught):
+        flagged.append(True)
+    for w in caught:
+        if not issubclass(w.category, IllConditionedWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

@@ -95,7 +95,7 @@ def kron(X, Y):
 
 
 def commutation(m, n, dtype=torch.float64, device=None):
-    """The commutation matrix ``K_mn`` with ``K_mn vec(X) = vec(X')`` for ``X`` m x n.
+    """The commutation matrix ``K_{(m,n)}`` with ``K_{(m,n)} vec(X) = vec(X')`` for ``X`` m x n.
 
     Parameters
     ----------
@@ -312,7 +312,7 @@ class SteinSolver:
     max_doublings : int, optional
         Bound on the number of squarings (64 covers ``1 - rho`` down to
         about ``1e-17``).
-    method : {"auto", "doubling", "schur"}, optional
+    algorithm : {"auto", "doubling", "schur"}, optional
         ``"auto"`` (default): doubling, with the Schur fallback described
         above; ``"doubling"``: never fall back (raise instead); ``"schur"``:
         always use the Schur solve.
@@ -323,7 +323,7 @@ class SteinSolver:
     Attributes
     ----------
     path : str
-        ``"doubling"`` or ``"schur"``, the method in use.
+        ``"doubling"`` or ``"schur"``, the algorithm in use.
 
     Raises
     ------
@@ -331,10 +331,10 @@ class SteinSolver:
         If ``sqrt(gamma) A`` is not a contraction (``rho >= 1`` in its Schur form).
     """
 
-    def __init__(self, A, gamma, max_doublings=64, method="auto", warn=True):
+    def __init__(self, A, gamma, max_doublings=64, algorithm="auto", warn=True):
         _check_stein_operator(A, gamma)
-        if method not in ("auto", "doubling", "schur"):
-            raise LQRInputError(f"method must be 'auto', 'doubling' or 'schur', got {method!r}")
+        if algorithm not in ("auto", "doubling", "schur"):
+            raise LQRInputError(f"algorithm must be 'auto', 'doubling' or 'schur', got {algorithm!r}")
         self.A, self.gamma = A, gamma
         eps = torch.finfo(A.dtype).eps
         self._bound = math.inf
@@ -344,15 +344,15 @@ class SteinSolver:
         self.amplification = 0.0
         self.powers = None
         self._factors = None
-        if method != "schur":
+        if algorithm != "schur":
             self.powers = self._doubling(A, gamma, max_doublings, eps)
         if self.powers is None:
-            if method == "doubling":
+            if algorithm == "doubling":
                 raise NotStabilizingError(
                     "sqrt(gamma) A is not a contraction: its powers did not decay in "
                     f"{max_doublings} doublings (spectral radius "
                     f"{spectral_radius(math.sqrt(gamma) * A):.6g}, expected < 1); "
-                    "method='auto' would try the Schur solve"
+                    "algorithm='auto' would try the Schur solve"
                 )
             self._schur(A, gamma, eps)
         self.path = "doubling" if self.powers is not None else "schur"
@@ -392,7 +392,7 @@ class SteinSolver:
             )
 
     @property
-    def spectral_radius(self):
+    def discounted_radius(self):
         """``rho(sqrt(gamma) A)``: from the Schur form on the Schur path, else from eigvals."""
         if self._factors is not None:
             return self._factors.rho
@@ -444,7 +444,7 @@ class SteinSolver:
         self._watch = False
         warnings.warn(
             f"ill-conditioned problem: {self._what} have condition at least {cond:.3g} "
-            f"(|sum_t F^t F'^t|, F = sqrt(gamma) A, spectral radius {self.spectral_radius:.12g}), "
+            f"(|sum_t F^t F'^t|, F = sqrt(gamma) A, discounted radius {self.discounted_radius:.12g}), "
             f"so results may carry a relative error up to about {est:.2g} in {self.A.dtype} "
             f"(bound {bound:g}; solved by {'doubling' if self.powers is not None else 'the Schur method'})",
             IllConditionedWarning,

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import torch
 
-from . import kronecker, structured
+from . import structured
 from ._validation import (
     as_tensor,
     check_finite,
@@ -21,20 +21,18 @@ from ._validation import (
     check_symmetric,
     infer_dtype_device,
 )
-from .errors import LQRInputError, NotStabilizingError
+from .backends import BACKENDS
+from .errors import LQRInputError, NotStabilizingError, not_stabilizing_message
 from .linalg import SteinSolver, spectral_radius, unvec, vec
+from .riccati import optimal_gain
 
-__all__ = ["LQR", "PolicyPoint", "METHODS"]
-
-#: Implementations of the matrix equations: the paper's Kronecker forms, and
-#: the O(n^3) structured solves (the default).
-METHODS = ("structured", "kronecker")
+__all__ = ["LQR", "PolicyPoint", "BACKENDS"]
 
 
-def _check_method(method):
-    if method not in METHODS:
-        raise LQRInputError(f"method must be one of {METHODS}, got {method!r}")
-    return method
+def _check_backend(backend):
+    if backend not in BACKENDS:
+        raise LQRInputError(f"backend must be one of {tuple(BACKENDS)}, got {backend!r}")
+    return backend
 
 
 class LQR:
@@ -51,14 +49,15 @@ class LQR:
     R : array_like, shape (m, m)
         Input weight, symmetric positive definite.
     Sigma0 : array_like, shape (n, n)
-        Covariance of the initial state (the paper's S0), symmetric PSD.
+        Covariance of the initial state, symmetric PSD.
     Sigma_w : array_like, shape (n, n)
         Covariance of the additive noise, symmetric PSD.
     gamma : float
         Discount factor in the open interval (0, 1).
-    method : {"structured", "kronecker"}, optional
-        Default implementation of the matrix equations (see the module
-        docstrings of :mod:`lqrlib.structured` and :mod:`lqrlib.kronecker`).
+    backend : {"structured", "kronecker"}, optional
+        Default implementation of the matrix equations (:data:`lqrlib.BACKENDS`;
+        see the module docstrings of :mod:`lqrlib.structured` and
+        :mod:`lqrlib.kronecker`).
 
     Notes
     -----
@@ -76,7 +75,7 @@ class LQR:
         outside (0, 1).
     """
 
-    def __init__(self, A, B, Q, R, Sigma0, Sigma_w, gamma, method="structured"):
+    def __init__(self, A, B, Q, R, Sigma0, Sigma_w, gamma, backend="structured"):
         dtype, device = infer_dtype_device(A, B, Q, R, Sigma0, Sigma_w)
         mats = {}
         for name, x in dict(A=A, B=B, Q=Q, R=R, Sigma0=Sigma0, Sigma_w=Sigma_w).items():
@@ -96,7 +95,7 @@ class LQR:
             mats[name] = check_symmetric(mats[name], name)
             check_psd(mats[name], name, strict=(name == "R"))
         self.gamma = check_gamma(gamma)
-        self.method = _check_method(method)
+        self.backend = _check_backend(backend)
         self.A, self.B, self.Q, self.R = mats["A"], mats["B"], mats["Q"], mats["R"]
         self.Sigma0, self.Sigma_w = mats["Sigma0"], mats["Sigma_w"]
         self.n, self.m = n, m
@@ -116,11 +115,11 @@ class LQR:
 
     @property
     def Sigma_eff(self):
-        """``S0 + gamma/(1-gamma) Sigma_w``, the right side of Eq 18."""
+        """``Sigma0 + gamma/(1-gamma) Sigma_w``, the right side of Eq 18."""
         return self.Sigma0 + self.gamma / (1 - self.gamma) * self.Sigma_w
 
     def __repr__(self):
-        return f"LQR(n={self.n}, m={self.m}, gamma={self.gamma}, method={self.method!r})"
+        return f"LQR(n={self.n}, m={self.m}, gamma={self.gamma}, backend={self.backend!r})"
 
     # -- gains ---------------------------------------------------------------
 
@@ -145,8 +144,11 @@ class LQR:
         """``Acl = A - B K``."""
         return self.A - self.B @ self.as_gain(K)
 
-    def spectral_radius(self, K):
-        """``rho(sqrt(gamma) (A - B K))``; K is gamma-stabilizing iff this is < 1."""
+    def discounted_radius(self, K):
+        """``rho(sqrt(gamma) (A - B K))``; K is gamma-stabilizing iff this is < 1.
+
+        (:func:`lqrlib.linalg.spectral_radius` is the plain ``rho(M)``.)
+        """
         Acl = self.closed_loop(K).detach()
         return self.gamma**0.5 * spectral_radius(Acl)
 
@@ -159,11 +161,11 @@ class LQR:
         K = self._gain_tensor(K, "K")
         if not bool(torch.isfinite(K.detach()).all()):
             return False
-        return self.spectral_radius(K) < 1
+        return self.discounted_radius(K) < 1
 
     # -- evaluation ----------------------------------------------------------
 
-    def at(self, K, method=None):
+    def at(self, K, backend=None):
         """The policy landscape at ``K``: a :class:`PolicyPoint` that caches P, Sigma, ...
 
         Raises
@@ -171,32 +173,32 @@ class LQR:
         NotStabilizingError
             If ``K`` is not gamma-stabilizing.
         """
-        method = _check_method(self.method if method is None else method)
+        backend = _check_backend(self.backend if backend is None else backend)
         K = self.as_gain(K)
         if K.requires_grad:
-            return PolicyPoint(self, K, method)
-        key = (method, K.detach().cpu().numpy().tobytes())
+            return PolicyPoint(self, K, backend)
+        key = (backend, K.detach().cpu().numpy().tobytes())
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, PolicyPoint(self, K, method))
+            self._cache = (key, PolicyPoint(self, K, backend))
         return self._cache[1]
 
-    def value_matrix(self, K, method=None):
+    def value_matrix(self, K, backend=None):
         """P of Eq 8, ``P = Q + K'RK + gamma Acl' P Acl``."""
-        return self.at(K, method).P
+        return self.at(K, backend).P
 
-    def state_covariance(self, K, method=None):
-        """Sigma of Eq 18, ``Sigma - gamma Acl Sigma Acl' = S0 + gamma/(1-gamma) Sigma_w``."""
-        return self.at(K, method).Sigma
+    def state_covariance(self, K, backend=None):
+        """Sigma of Eq 18, ``Sigma - gamma Acl Sigma Acl' = Sigma0 + gamma/(1-gamma) Sigma_w``."""
+        return self.at(K, backend).Sigma
 
-    def cost(self, K, method=None):
-        """``J(K) = tr(P S0) + gamma/(1-gamma) tr(P Sigma_w)`` (a 0-d tensor).
+    def cost(self, K, backend=None):
+        """``J(K) = tr(P Sigma0) + gamma/(1-gamma) tr(P Sigma_w)`` (a 0-d tensor).
 
-        Twice differentiable by torch autograd with the default method: the
+        Twice differentiable by torch autograd with the default backend: the
         Stein solves are matrix products (see :class:`lqrlib.linalg.SteinSolver`).
         """
-        return self.at(K, method).cost
+        return self.at(K, backend).cost
 
-    def cost_difference(self, K, K_new, method=None):
+    def cost_difference(self, K, K_new, backend=None):
         """``J(K_new) - J(K)``, computed accurately as one quantity (not as two rounded costs).
 
         The discounted performance-difference identity (Fazel et al. 2018,
@@ -214,47 +216,46 @@ class LQR:
         NotStabilizingError
             If ``K`` or ``K_new`` is not gamma-stabilizing.
         """
-        return self.at(K, method).cost_difference(self.at(K_new, method))
+        return self.at(K, backend).cost_difference(self.at(K_new, backend))
 
-    def residual(self, K, method=None):
+    def residual(self, K, backend=None):
         """The m x n matrix ``R K - gamma B' P Acl`` of Eq 16 (zero at K*)."""
-        return self.at(K, method).E
+        return self.at(K, backend).E
 
-    def grad(self, K, method=None):
+    def grad(self, K, backend=None):
         """Eq 16: ``vec(2 (R K - gamma B' P Acl) Sigma)``, length m*n."""
-        return self.at(K, method).grad
+        return self.at(K, backend).grad
 
-    def natural_direction(self, K, method=None):
-        """Natural-gradient direction ``2 E`` (m x n): the gradient preconditioned
-        by the Fisher proxy ``Sigma kron I`` (Kakade 2001; Fazel et al. 2018)."""
-        return 2 * self.at(K, method).E
+    def natural_direction(self, K, backend=None):
+        """Natural-gradient descent direction ``-2 E`` (m x n): minus the gradient
+        preconditioned by the Fisher proxy ``Sigma kron I`` (Kakade 2001; Fazel
+        et al. 2018). Like every direction in lqrlib it is added: ``K + a D``."""
+        return -2 * self.at(K, backend).E
 
-    def gauss_newton(self, K, method=None):
+    def gauss_newton(self, K, backend=None):
         """Eq 19: ``H = 2 Sigma kron (R + gamma B' P B)``, mn x mn."""
-        return self.at(K, method).gauss_newton
+        return self.at(K, backend).gauss_newton
 
-    def transition_term(self, K, method=None):
+    def transition_term(self, K, backend=None):
         """Lambda of Eqs 21-23, mn x mn (zero at K*)."""
-        return self.at(K, method).transition_term
+        return self.at(K, backend).transition_term
 
-    def hessian(self, K, method=None):
+    def hessian(self, K, backend=None):
         """The exact Hessian ``H + gamma Lambda`` (Eq 21), mn x mn."""
-        return self.at(K, method).hessian
+        return self.at(K, backend).hessian
 
-    def hvp(self, K, V, method=None):
+    def hvp(self, K, V, backend=None):
         """Exact Hessian times ``V`` without forming the Hessian.
 
         ``V`` may be ``vec``-shaped ``(..., m*n)`` or matrix-shaped
         ``(..., m, n)``; the result has the same shape. ``O(n^3)`` per
-        direction with the structured method.
+        direction with the structured backend.
         """
-        return self.at(K, method).hvp(V)
+        return self.at(K, backend).hvp(V)
 
-    def optimal_gain(self, method="riccati", **kwargs):
+    def optimal_gain(self, solver="riccati", **kwargs):
         """The optimal gain K* (see :func:`lqrlib.riccati.optimal_gain`)."""
-        from .riccati import optimal_gain
-
-        return optimal_gain(self, method=method, **kwargs)
+        return optimal_gain(self, solver=solver, **kwargs)
 
 
 class PolicyPoint:
@@ -263,36 +264,29 @@ class PolicyPoint:
     Built by :meth:`LQR.at`; attributes are tensors in the system's dtype.
     """
 
-    def __init__(self, lqr, K, method):
-        self.lqr, self.K, self.method = lqr, K, method
+    def __init__(self, lqr, K, backend="structured"):
+        self.lqr, self.K, self.backend = lqr, K, _check_backend(backend)
+        self._impl = BACKENDS[backend]
         self.Acl = lqr.A - lqr.B @ K
         rho = lqr.gamma**0.5 * spectral_radius(self.Acl)
         if not rho < 1:
-            raise NotStabilizingError(
-                f"K is not gamma-stabilizing: rho(sqrt(gamma) (A - B K)) = {rho:.6g}, expected < 1"
-            )
-        self.spectral_radius = rho
+            raise NotStabilizingError(not_stabilizing_message("K", rho))
+        self.discounted_radius = rho
 
     @cached_property
     def stein(self):
-        """Shared doubling solver for the closed loop (structured method)."""
+        """Shared Stein solver for the closed loop (structured backend)."""
         return SteinSolver(self.Acl, self.lqr.gamma)
 
     @cached_property
     def P(self):
         """Value matrix, Eq 8."""
-        s, K = self.lqr, self.K
-        if self.method == "kronecker":
-            return kronecker.value_matrix(self.Acl, s.Q, s.R, K, s.gamma)
-        return structured.value_matrix(self.stein, s.Q, s.R, K)
+        return self._impl.value_matrix(self)
 
     @cached_property
     def Sigma(self):
         """Discounted state covariance, Eq 18."""
-        s = self.lqr
-        if self.method == "kronecker":
-            return kronecker.state_covariance(self.Acl, s.Sigma_eff, s.gamma)
-        return structured.state_covariance(self.stein, s.Sigma_eff)
+        return self._impl.state_covariance(self)
 
     @cached_property
     def cost(self):
@@ -301,7 +295,7 @@ class PolicyPoint:
 
     @cached_property
     def E(self):
-        """Residual ``R K - gamma B' P Acl`` (the paper's S)."""
+        """Residual ``E = R K - gamma B' P Acl`` of Eq 16."""
         s = self.lqr
         return structured.residual(s.R, s.B, self.P, self.Acl, self.K, s.gamma)
 
@@ -337,18 +331,12 @@ class PolicyPoint:
     @cached_property
     def gauss_newton(self):
         """Gauss-Newton matrix, Eq 19."""
-        if self.method == "kronecker":
-            s = self.lqr
-            return kronecker.gauss_newton(self.Sigma, s.R, s.B, self.P, s.gamma)
-        return structured.gauss_newton(self.Sigma, self.G)
+        return self._impl.gauss_newton(self)
 
     @cached_property
     def transition_term(self):
         """Lambda, Eqs 21-23."""
-        s = self.lqr
-        if self.method == "kronecker":
-            return kronecker.transition_term(self.Acl, s.B, self.Sigma, self.E, s.gamma)
-        return structured.transition_term(self.stein, s.B, self.Acl, self.Sigma, self.E, s.gamma)
+        return self._impl.transition_term(self)
 
     @cached_property
     def hessian(self):
@@ -367,10 +355,5 @@ class PolicyPoint:
             raise LQRInputError(
                 f"V must have shape (..., {m * n}) or (..., {m}, {n}), got {tuple(V.shape)}"
             )
-        if self.method == "kronecker":
-            v = vec(V) if as_matrix else V
-            out = v @ self.hessian.mT
-            return unvec(out, m, n) if as_matrix else out
-        Vm = V if as_matrix else unvec(V, m, n)
-        out = structured.hvp(self.stein, s.B, self.Acl, self.Sigma, self.G, self.E, Vm, s.gamma)
+        out = self._impl.hvp(self, V if as_matrix else unvec(V, m, n))
         return out if as_matrix else vec(out)

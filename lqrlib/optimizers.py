@@ -13,12 +13,18 @@ rule              direction
 ``newton``        ``D = -(H + gamma Lambda + damping)^{-1} grad J`` (Eq 21)
 ``newton_cg``     the same Newton system solved by conjugate gradients
                   with Hessian-vector products only (no mn x mn matrix)
-``hewer``         Hewer (1971) policy iteration ``K+ = gamma G^{-1} B'PA``
 ================  =======================================================
+
+Sign convention (the one used throughout lqrlib): a direction ``D`` is
+*added*, ``K_next = K + a D``, and every function that returns a direction
+returns a descent direction. Hewer's (1971) policy iteration
+``K+ = gamma G^{-1} B'PA`` is unit-step Gauss-Newton,
+``run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1.0)``
+(:func:`hewer_update` is its formula, kept as an independent check).
 
 Each rule runs with a fixed step (the paper's protocol) or with Armijo
 backtracking that rejects gains which are not gamma-stabilizing (the
-reconstruction's protocol). Newton needs a rule for an indefinite Hessian:
+published reconstruction's protocol, see the book). Newton needs a rule for an indefinite Hessian:
 ``diagonal`` damping (the reconstruction's: ``delta = max(2 delta, 1e-10 max|H|)``
 from 0 until Cholesky succeeds) or ``eigen`` modification (eigenvalues replaced
 by their absolute values, floored; Nocedal & Wright 2006, Sec. 3.4).
@@ -28,43 +34,44 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError, NotStabilizingError
+from .errors import LQRInputError, NotStabilizingError, not_stabilizing_message
 from .linalg import unvec, vec
 from .riccati import riccati_gain
 
 __all__ = [
     "RULES",
-    "STEP_RULES",
+    "LINE_SEARCHES",
     "DAMPINGS",
     "DEFAULT_INITIAL_STEP",
     "Armijo",
+    "Direction",
     "History",
     "direction",
+    "solve_direction",
     "damped_solve",
     "hewer_update",
     "armijo_step",
     "run",
 ]
 
-RULES = ("gradient", "natural", "gauss_newton", "newton", "newton_cg", "hewer")
-STEP_RULES = ("armijo", "fixed")
+RULES = ("gradient", "natural", "gauss_newton", "newton", "newton_cg")
+LINE_SEARCHES = ("armijo", "fixed")
 DAMPINGS = ("diagonal", "eigen", "none")
 
 #: Initial (Armijo) or constant (fixed) step of each rule: the reconstruction's
-#: 1e-2 / 0.5 / 1 / 1, and 1 for the Newton variants and Hewer.
+#: 1e-2 / 0.5 / 1 / 1, and 1 for Newton-CG.
 DEFAULT_INITIAL_STEP = {
     "gradient": 1e-2,
     "natural": 0.5,
     "gauss_newton": 1.0,
     "newton": 1.0,
     "newton_cg": 1.0,
-    "hewer": 1.0,
 }
 
 
@@ -110,8 +117,11 @@ class Armijo:
 class History:
     """What one run of :func:`run` did, iterate by iterate (index 0 is the start).
 
-    Arrays have one entry per iterate. ``step[k]`` and ``damping[k]`` are what
-    was used to go from iterate k to k+1 (NaN at the last iterate);
+    Arrays have one entry per iterate. ``step[k]`` (the step length) and
+    ``damping[k]`` (the damping added to, or the largest eigenvalue shift of,
+    Newton's Hessian) are what was used to go from iterate k to k+1 (NaN at
+    the last iterate); ``negative_curvature[k]`` says whether Newton-CG met
+    negative curvature there;
     ``lambda_share[k]`` (``gamma |Lambda|_F / |H + gamma Lambda|_F``) and
     ``min_eig[k]`` (smallest eigenvalue of the exact Hessian) are NaN where the
     Hessian was not computed (rules that never form it, unless
@@ -120,7 +130,7 @@ class History:
     """
 
     rule: str
-    step_rule: str
+    line_search: str
     damping_rule: str
     gains: torch.Tensor
     cost: np.ndarray
@@ -128,12 +138,12 @@ class History:
     grad_norm: np.ndarray
     step: np.ndarray
     damping: np.ndarray
+    negative_curvature: np.ndarray
     lambda_share: np.ndarray
     min_eig: np.ndarray
     time: np.ndarray
     converged: bool
     reason: str
-    extra: dict = field(default_factory=dict)
 
     @property
     def iterations(self):
@@ -210,6 +220,8 @@ def _newton_cg(pt, g, max_iter=None):
     Stops at a relative residual ``min(0.5, sqrt|g|) |g|`` (Nocedal & Wright,
     Alg. 7.1); on negative curvature returns the iterate so far (or ``-g`` at
     the first step), which is a descent direction.
+
+    Returns ``(d, negative_curvature)``.
     """
     eta = min(0.5, math.sqrt(float(g.norm()))) * float(g.norm())
     d = torch.zeros_like(g)
@@ -219,46 +231,68 @@ def _newton_cg(pt, g, max_iter=None):
         Hp = pt.hvp(p)
         curv = float(p @ Hp)
         if curv <= 0:
-            return (-g if not bool(d.any()) else d), 1.0
+            return (-g if not bool(d.any()) else d), True
         alpha = float(r @ r) / curv
         d = d + alpha * p
         r_new = r + alpha * Hp
         if float(r_new.norm()) <= eta:
-            return d, 0.0
+            return d, False
         beta = float(r_new @ r_new) / float(r @ r)
         p, r = -r_new + beta * p, r_new
-    return d, 0.0
+    return d, False
 
 
-def direction(pt, rule, damping="diagonal"):
-    """The update direction (an m x n matrix) of ``rule`` at the point ``pt``.
+@dataclass(frozen=True)
+class Direction:
+    """A descent direction and how it was obtained (see :func:`solve_direction`).
+
+    Attributes
+    ----------
+    D : torch.Tensor
+        The m x n direction, added: ``K_next = K + a D``.
+    damping : float
+        Newton only: the damping ``delta`` added to the Hessian (``"diagonal"``)
+        or the largest eigenvalue shift (``"eigen"``); 0 otherwise.
+    negative_curvature : bool
+        Newton-CG only: whether conjugate gradients met negative curvature.
+    """
+
+    D: torch.Tensor
+    damping: float = 0.0
+    negative_curvature: bool = False
+
+
+def solve_direction(pt, rule, damping="diagonal"):
+    """The descent direction of ``rule`` at the point ``pt``, with its damping and curvature report.
 
     Returns
     -------
-    D : torch.Tensor
-        Direction, ``K_next = K + step * D``.
-    delta : float
-        Damping added (Newton with diagonal damping), the largest eigenvalue
-        shift (eigen modification), or 1.0 when Newton-CG met negative
-        curvature; 0 otherwise.
+    Direction
     """
     s = pt.lqr
     if rule == "gradient":
-        return -unvec(pt.grad, s.m, s.n), 0.0
+        return Direction(-unvec(pt.grad, s.m, s.n))
     if rule == "natural":
-        return -2 * pt.E, 0.0
+        return Direction(-2 * pt.E)
     if rule == "gauss_newton":
         # (2 Sigma kron G)^{-1} vec(2 E Sigma) = vec(G^{-1} E): no mn x mn solve needed.
-        return -torch.linalg.solve(pt.G, pt.E), 0.0
-    if rule == "hewer":
-        return hewer_update(pt) - pt.K, 0.0
+        return Direction(-torch.linalg.solve(pt.G, pt.E))
     if rule == "newton":
         d, delta = damped_solve(pt.hessian, pt.grad, damping)
-        return unvec(d, s.m, s.n), delta
+        return Direction(unvec(d, s.m, s.n), damping=delta)
     if rule == "newton_cg":
-        d, flag = _newton_cg(pt, pt.grad)
-        return unvec(d, s.m, s.n), flag
+        d, negative = _newton_cg(pt, pt.grad)
+        return Direction(unvec(d, s.m, s.n), negative_curvature=negative)
     raise LQRInputError(f"rule must be one of {RULES}, got {rule!r}")
+
+
+def direction(pt, rule, damping="diagonal"):
+    """The descent direction ``D`` (an m x n matrix) of ``rule`` at the point ``pt``: ``K_next = K + step * D``.
+
+    :func:`solve_direction` also reports Newton's damping and Newton-CG's
+    negative curvature.
+    """
+    return solve_direction(pt, rule, damping).D
 
 
 def _point_if_stabilizing(lqr, K):
@@ -313,11 +347,92 @@ def _hessian_diagnostics(pt):
     return share, float(torch.linalg.eigvalsh(H)[0])
 
 
+class _Recorder:
+    """Collects one run's iterates and builds its :class:`History`."""
+
+    _KEYS = ("K", "cost", "error", "grad_norm", "time", "share", "min_eig", "step", "damping", "negative")
+
+    def __init__(self, K_star):
+        self.K_star = K_star
+        self.rec = {k: [] for k in self._KEYS}
+
+    def iterate(self, k, pt, elapsed):
+        """Record iterate ``k``; return ``(error, grad norm)``."""
+        cost, gnorm = float(pt.cost), float(pt.grad.norm())
+        if not math.isfinite(cost) or not math.isfinite(gnorm):
+            raise NotStabilizingError(f"non-finite cost or gradient at iteration {k}")
+        err = float(torch.linalg.matrix_norm(pt.K - self.K_star)) if self.K_star is not None else math.nan
+        for key, val in zip(("K", "cost", "error", "grad_norm", "time"),
+                            (pt.K.detach().clone(), cost, err, gnorm, elapsed)):
+            self.rec[key].append(val)
+        return err, gnorm
+
+    def diagnostics(self, share, lam_min):
+        self.rec["share"].append(share)
+        self.rec["min_eig"].append(lam_min)
+
+    def update(self, a, d):
+        """Record the step length and the direction's report for the update just taken."""
+        self.rec["step"].append(a)
+        self.rec["damping"].append(d.damping)
+        self.rec["negative"].append(d.negative_curvature)
+
+    def history(self, rule, line_search, damping, converged, reason):
+        rec, count = self.rec, len(self.rec["cost"])
+
+        def pad(xs, fill=math.nan):
+            return np.array(xs[: count - 1] + [fill] * (count - min(len(xs), count - 1)))
+
+        return History(
+            rule=rule,
+            line_search=line_search,
+            damping_rule=damping if rule == "newton" else "none",
+            gains=torch.stack(rec["K"]),
+            cost=np.array(rec["cost"]),
+            error=np.array(rec["error"]),
+            grad_norm=np.array(rec["grad_norm"]),
+            step=pad(rec["step"]),
+            damping=pad(rec["damping"]),
+            negative_curvature=pad(rec["negative"], False).astype(bool),
+            lambda_share=np.array(rec["share"]),
+            min_eig=np.array(rec["min_eig"]),
+            time=np.array(rec["time"]),
+            converged=converged,
+            reason=reason,
+        )
+
+
+def _take_step(lqr, pt, D, line_search, a0, armijo):
+    """The step length and the next point, or ``(None, reason)`` when no step is taken."""
+    if line_search == "fixed":
+        new = _point_if_stabilizing(lqr, pt.K + a0 * D)
+        return (a0, new) if new is not None else (None, "fixed step left the gamma-stabilizing set")
+    a, new = armijo_step(lqr, pt, D, a0, armijo)
+    return (a, new) if a is not None else (None, "line search found no acceptable step")
+
+
+def _check_run_inputs(lqr, K0, rule, line_search, step_size, K_star, tol, grad_tol, max_iter, damping):
+    _check_choice(rule, "rule", RULES)
+    _check_choice(line_search, "line_search", LINE_SEARCHES)
+    _check_choice(damping, "damping", DAMPINGS)
+    max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
+    tol = None if tol is None else check_positive_float(tol, "tol")
+    grad_tol = None if grad_tol is None else check_positive_float(grad_tol, "grad_tol")
+    a0 = DEFAULT_INITIAL_STEP[rule] if step_size is None else check_positive_float(step_size, "step_size")
+    K = lqr.as_gain(K0, "K0")
+    if not lqr.is_stabilizing(K):
+        raise NotStabilizingError(not_stabilizing_message("K0", lqr.discounted_radius(K)))
+    if K_star is None and tol is not None:
+        K_star = lqr.optimal_gain()
+    K_star = None if K_star is None else lqr.as_gain(K_star, "K_star")
+    return K, a0, K_star, tol, grad_tol, max_iter
+
+
 def run(
     lqr,
     K0,
     rule,
-    step="armijo",
+    line_search="armijo",
     step_size=None,
     K_star=None,
     tol=1e-8,
@@ -326,7 +441,6 @@ def run(
     damping="diagonal",
     armijo=Armijo(),
     diagnostics=False,
-    progress=False,
 ):
     """Run one policy-optimization rule from ``K0`` and record its history.
 
@@ -338,11 +452,10 @@ def run(
         Starting gain; must be gamma-stabilizing.
     rule : str
         One of :data:`RULES`.
-    step : {"armijo", "fixed"}
+    line_search : {"armijo", "fixed"}
         Armijo backtracking (stabilizing trial gains only) or a constant step.
     step_size : float, optional
         Initial Armijo step or the fixed step; :data:`DEFAULT_INITIAL_STEP` by default.
-        Ignored by ``hewer``, which always takes its full update.
     K_star : array_like, optional
         The optimum, for ``|K - K*|_F``; computed with :meth:`LQR.optimal_gain`
         when ``tol`` is given and ``K_star`` is not.
@@ -359,8 +472,6 @@ def run(
     diagnostics : bool
         Compute the exact Hessian's Lambda share and smallest eigenvalue at
         every iterate, for every rule (not counted in ``time``).
-    progress : bool
-        Print one line per iteration.
 
     Returns
     -------
@@ -371,43 +482,29 @@ def run(
     NotStabilizingError
         If ``K0`` is not gamma-stabilizing.
     LQRInputError
-        For an unknown rule, step rule or damping, or a tolerance or
+        For an unknown rule, line search or damping, or a tolerance or
         iteration count out of range.
-    """
-    _check_choice(rule, "rule", RULES)
-    _check_choice(step, "step", STEP_RULES)
-    _check_choice(damping, "damping", DAMPINGS)
-    max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
-    if tol is not None:
-        tol = check_positive_float(tol, "tol")
-    if grad_tol is not None:
-        grad_tol = check_positive_float(grad_tol, "grad_tol")
-    a0 = DEFAULT_INITIAL_STEP[rule] if step_size is None else check_positive_float(step_size, "step_size")
-    K = lqr.as_gain(K0, "K0")
-    if not lqr.is_stabilizing(K):
-        raise NotStabilizingError(
-            f"K0 is not gamma-stabilizing: rho(sqrt(gamma) (A - B K0)) = {lqr.spectral_radius(K):.6g}, expected < 1"
-        )
-    if K_star is None and tol is not None:
-        K_star = lqr.optimal_gain()
-    K_star = None if K_star is None else lqr.as_gain(K_star, "K_star")
 
-    rec = {k: [] for k in ("K", "cost", "error", "grad_norm", "step", "damping", "share", "min_eig", "time")}
-    elapsed = 0.0
-    t0 = time.perf_counter()
+    Examples
+    --------
+    Hewer's policy iteration is unit-step Gauss-Newton:
+
+    >>> from lqrlib import systems
+    >>> lqr = systems.pendulum()
+    >>> h = run(lqr, [[20.0, 10.0]], "gauss_newton", line_search="fixed", step_size=1.0, tol=1e-10)
+    >>> h.converged
+    True
+    """
+    K, a0, K_star, tol, grad_tol, max_iter = _check_run_inputs(
+        lqr, K0, rule, line_search, step_size, K_star, tol, grad_tol, max_iter, damping
+    )
+    rec = _Recorder(K_star)
+    elapsed, t0 = 0.0, time.perf_counter()
     pt = lqr.at(K)
     converged, reason = False, "max_iter reached"
     for k in range(max_iter + 1):
-        cost, gnorm = float(pt.cost), float(pt.grad.norm())
         elapsed += time.perf_counter() - t0
-        if not math.isfinite(cost) or not math.isfinite(gnorm):
-            raise NotStabilizingError(f"non-finite cost or gradient at iteration {k}")
-        err = float(torch.linalg.matrix_norm(pt.K - K_star)) if K_star is not None else math.nan
-        for key, val in zip(("K", "cost", "error", "grad_norm", "time"),
-                            (pt.K.detach().clone(), cost, err, gnorm, elapsed)):
-            rec[key].append(val)
-        if progress:
-            print(f"[{rule}] it {k:4d}  J {cost:.10g}  |K-K*| {err:.3e}  |grad| {gnorm:.3e}  t {elapsed:.3f}s")
+        err, gnorm = rec.iterate(k, pt, elapsed)
         stop = k == max_iter
         if tol is not None and err < tol:
             converged, reason, stop = True, f"|K - K*|_F < {tol:g}", True
@@ -415,51 +512,19 @@ def run(
             converged, reason, stop = True, f"|grad J| < {grad_tol:g}", True
         if not stop:
             t0 = time.perf_counter()
-            D, delta = direction(pt, rule, damping)
+            d = solve_direction(pt, rule, damping)
             elapsed += time.perf_counter() - t0
         # Diagnostics after the direction: Newton's Hessian is then cached and
         # already timed; for other rules the extra Hessian is not timed.
-        share, lam_min = math.nan, math.nan
-        if diagnostics or rule == "newton":
-            share, lam_min = _hessian_diagnostics(pt)
-        rec["share"].append(share)
-        rec["min_eig"].append(lam_min)
+        rec.diagnostics(*(_hessian_diagnostics(pt) if diagnostics or rule == "newton" else (math.nan, math.nan)))
         if stop:
             break
         t0 = time.perf_counter()
-        if rule == "hewer":
-            a, new = 1.0, None
-        elif step == "fixed":
-            a, new = a0, None
-        else:
-            a, new = armijo_step(lqr, pt, D, a0, armijo)
-            if a is None:
-                elapsed += time.perf_counter() - t0
-                reason = "line search found no acceptable step"
-                break
-        if new is None:
-            new = _point_if_stabilizing(lqr, pt.K + a * D)
-            if new is None:
-                elapsed += time.perf_counter() - t0
-                reason = "fixed step left the gamma-stabilizing set"
-                break
-        rec["step"].append(a)
-        rec["damping"].append(delta)
+        a, new = _take_step(lqr, pt, d.D, line_search, a0, armijo)
+        if a is None:
+            elapsed += time.perf_counter() - t0
+            reason = new
+            break
+        rec.update(a, d)
         pt = new
-    nanpad = lambda xs: np.array(xs + [math.nan] * (len(rec["cost"]) - len(xs)))
-    return History(
-        rule=rule,
-        step_rule="fixed" if rule == "hewer" else step,
-        damping_rule=damping if rule == "newton" else "none",
-        gains=torch.stack(rec["K"]),
-        cost=np.array(rec["cost"]),
-        error=np.array(rec["error"]),
-        grad_norm=np.array(rec["grad_norm"]),
-        step=nanpad(rec["step"][: len(rec["cost"]) - 1]),
-        damping=nanpad(rec["damping"][: len(rec["cost"]) - 1]),
-        lambda_share=np.array(rec["share"]),
-        min_eig=np.array(rec["min_eig"]),
-        time=np.array(rec["time"]),
-        converged=converged,
-        reason=reason,
-    )
+    return rec.history(rule, line_search, damping, converged, reason)

@@ -23,11 +23,13 @@ from .errors import (
     NoStabilizingGainError,
     NotStabilizingError,
     RiccatiAccuracyError,
+    not_stabilizing_message,
 )
 from .linalg import SteinSolver, spectral_radius
 
 __all__ = [
     "optimal_gain",
+    "riccati_map_iterates",
     "riccati_solution",
     "riccati_residual",
     "riccati_gain",
@@ -213,9 +215,9 @@ def _check_stabilizing_solution(lqr, P, how):
     if not rho < 1:
         raise RiccatiAccuracyError(
             f"{how} converged to a Riccati solution whose gain is not gamma-stabilizing "
-            f"(rho(sqrt(gamma) (A - B K)) = {rho:.6g}, expected < 1): Q leaves a mode of "
+            f"({not_stabilizing_message('K', rho)}): Q leaves a mode of "
             "sqrt(gamma) A with |eigenvalue| >= 1 unobserved, so the iteration found the "
-            "minimal solution, not the stabilizing one; use method='riccati' for the stabilizing solution"
+            "minimal solution, not the stabilizing one; use solver='riccati' for the stabilizing solution"
         )
     return K
 
@@ -251,37 +253,56 @@ def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
     rtol = max(1e-14, 10 * torch.finfo(lqr.dtype).eps) if rtol is None else check_positive_float(rtol, "rtol")
     max_iter = check_positive_int(max_iter, "max_iter")
     _require_stabilizable(lqr)
-    g, A, B, Q = lqr.gamma, lqr.A, lqr.B, lqr.Q
-    P = Q.clone()
-    change = float("inf")
-    for it in range(1, max_iter + 1):
-        K = riccati_gain(lqr, P)
-        P_new = Q + g * A.mT @ P @ (A - B @ K)
-        P_new = (P_new + P_new.mT) / 2
-        diff = float(torch.linalg.matrix_norm(P_new - P))
-        size = float(torch.linalg.matrix_norm(P_new))
-        change = 0.0 if diff == 0 else diff / size  # 0/0 when P stays 0 (Q = 0): converged
-        if not math.isfinite(change):
-            raise RiccatiAccuracyError(
-                f"value iteration diverged (non-finite P) at iteration {it}; expected finite iterates"
-            )
-        P = P_new
-        if change <= rtol:
-            _check_stabilizing_solution(lqr, P, "value iteration")
-            return (P, (it, change)) if return_info else P
+    P, it, change, finite = riccati_map_iterates(lqr, rtol, max_iter)
+    if not finite:
+        raise RiccatiAccuracyError(
+            f"value iteration diverged (non-finite P) at iteration {it}; expected finite iterates"
+        )
+    if change <= rtol:
+        _check_stabilizing_solution(lqr, P, "value iteration")
+        return (P, (it, change)) if return_info else P
     raise RiccatiAccuracyError(
         f"value iteration did not converge: relative change {change:.3g} after {max_iter} "
         f"iterations, expected <= {rtol:g}"
     )
 
 
-def optimal_gain(lqr, method="riccati", return_value_matrix=False, **kwargs):
+def riccati_map_iterates(lqr, rtol, max_iter):
+    """Iterate the discounted Riccati map from ``P = Q``; the loop of :func:`value_iteration`, unchecked.
+
+    ``P <- Q + gamma A' P (A - B K(P))`` with ``K(P)`` the Riccati gain,
+    until the relative change ``|P_{k+1} - P_k|_F / |P_{k+1}|_F`` is at most
+    ``rtol`` (0 when both are zero), ``max_iter`` iterations have run, or an
+    iterate is not finite.
+
+    Returns
+    -------
+    (P, iterations, change, finite)
+        The last finite iterate, the iterations run, its relative change and
+        whether every iterate was finite.
+    """
+    g, A, B, Q = lqr.gamma, lqr.A, lqr.B, lqr.Q
+    P, change, it = Q.clone(), math.inf, 0
+    for it in range(1, max_iter + 1):
+        P_new = Q + g * A.mT @ P @ (A - B @ riccati_gain(lqr, P))
+        P_new = (P_new + P_new.mT) / 2
+        diff = float(torch.linalg.matrix_norm(P_new - P))
+        new_change = 0.0 if diff == 0 else diff / float(torch.linalg.matrix_norm(P_new))
+        if not (math.isfinite(new_change) and bool(torch.isfinite(P_new).all())):
+            return P, it, change, False
+        P, change = P_new, new_change
+        if change <= rtol:
+            break
+    return P, it, change, True
+
+
+def optimal_gain(lqr, solver="riccati", return_value_matrix=False, **kwargs):
     """The optimal gain ``K*`` (m x n) of the discounted LQR.
 
     Parameters
     ----------
     lqr : LQR
-    method : {"riccati", "value_iteration"}
+    solver : {"riccati", "value_iteration"}
         ``"riccati"``: ``scipy.linalg.solve_discrete_are`` on the
         ``sqrt(gamma)``-scaled system (Laub 1979), polished by up to four
         Newton-Kleinman/Hewer steps (:func:`polish`, one Stein solve each),
@@ -302,9 +323,9 @@ def optimal_gain(lqr, method="riccati", return_value_matrix=False, **kwargs):
         If the solver's answer fails its accuracy checks even after polishing
         (a statement about the solver, not the system).
     LQRInputError
-        For an unknown ``method``.
+        For an unknown ``solver``.
     """
-    if method == "riccati":
+    if solver == "riccati":
         P = riccati_solution(lqr)
         P, res = polish(lqr, P)
         tol = residual_tolerance(lqr)
@@ -315,9 +336,9 @@ def optimal_gain(lqr, method="riccati", return_value_matrix=False, **kwargs):
                 "for float arithmetic (this does not mean that no stabilizing gain exists)"
             )
         _check_stabilizing_solution(lqr, P, "solve_discrete_are")
-    elif method == "value_iteration":
+    elif solver == "value_iteration":
         P = value_iteration(lqr, **kwargs)
     else:
-        raise LQRInputError(f"method must be 'riccati' or 'value_iteration', got {method!r}")
+        raise LQRInputError(f"solver must be 'riccati' or 'value_iteration', got {solver!r}")
     K = riccati_gain(lqr, P)
     return (K, P) if return_value_matrix else K

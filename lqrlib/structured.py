@@ -19,7 +19,7 @@ error below ``ERROR_FACTOR * condition * eps``, or an
 most ``EIG_ERROR_FACTOR * cond * eps`` (4.4e-11 in float64, 2e-4 in float32).
 
 Notation: ``Acl = A - B K``; ``E = R K - gamma B' P Acl`` is the m x n
-residual the paper calls S (Eq 16); ``G = R + gamma B' P B``.
+residual of Eq 16 (the paper writes S); ``G = R + gamma B' P B``.
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def value_matrix(stein, Q, R, K):
 
 
 def state_covariance(stein, Sigma_eff):
-    """Eq 18: ``Sigma - gamma Acl Sigma Acl' = S0 + gamma/(1-gamma) Sigma_w``."""
+    """Eq 18: ``Sigma - gamma Acl Sigma Acl' = Sigma0 + gamma/(1-gamma) Sigma_w``."""
     return _sym(stein.solve(Sigma_eff))
 
 

@@ -8,12 +8,24 @@ from __future__ import annotations
 
 import math
 import os
+import sys
+from pathlib import Path
 
 import pytest
 import torch
 from hypothesis import HealthCheck, settings
 
 from lqrlib import LQR
+
+# One torch thread per test process (and per xdist worker): with two, OpenMP
+# oversubscribes the machine under load and small solves get 20x slower.
+torch.set_num_threads(1)
+
+# The book's protocols (book/protocols.py) are not part of lqrlib; the
+# chapters import them as `import protocols` from book/, and so do the tests.
+BOOK = Path(__file__).resolve().parents[1] / "book"
+if str(BOOK) not in sys.path:
+    sys.path.insert(0, str(BOOK))
 
 settings.register_profile(
     "lqrlib",
@@ -26,7 +38,7 @@ settings.register_profile("thorough", max_examples=300, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "lqrlib"))
 
 
-def make_lqr(n, m, seed, gamma=0.9, rho=0.9, method="structured", dtype=torch.float64):
+def make_lqr(n, m, seed, gamma=0.9, rho=0.9, backend="structured", dtype=torch.float64):
     """A random discounted LQR with ``rho(sqrt(gamma) A) == rho``.
 
     ``rho < 1`` gives an open-loop gamma-stable system (``K = 0`` stabilizes),
@@ -55,7 +67,7 @@ def make_lqr(n, m, seed, gamma=0.9, rho=0.9, method="structured", dtype=torch.fl
         sym(S @ S.T / n + 0.1 * eye_n),
         sym(W @ W.T / n),
         gamma,
-        method=method,
+        backend=backend,
     )
 
 
@@ -71,12 +83,12 @@ def make_stabilizing_gain(lqr, seed, scale=0.3, margin=0.95):
     g = torch.Generator().manual_seed(10_000 + seed)
     D = scale * torch.randn(lqr.m, lqr.n, generator=g, dtype=torch.float64).to(lqr.dtype)
     base = torch.zeros_like(D)
-    if lqr.spectral_radius(base) > margin:
+    if lqr.discounted_radius(base) > margin:
         base = lqr.optimal_gain().detach()
-        margin = max(margin, (1 + lqr.spectral_radius(base)) / 2)
+        margin = max(margin, (1 + lqr.discounted_radius(base)) / 2)
     for _ in range(60):
         K = base + D
-        if lqr.spectral_radius(K) <= margin:
+        if lqr.discounted_radius(K) <= margin:
             return K
         D = D / 2
     raise AssertionError("could not find a gamma-stabilizing gain")  # pragma: no cover
@@ -84,7 +96,7 @@ def make_stabilizing_gain(lqr, seed, scale=0.3, margin=0.95):
 
 @pytest.fixture
 def random_lqr():
-    """Factory ``random_lqr(n, m, seed, gamma, rho=0.9, method=..., dtype=...)``."""
+    """Factory ``random_lqr(n, m, seed, gamma, rho=0.9, backend=..., dtype=...)``."""
     return make_lqr
 
 

@@ -44,7 +44,7 @@ def test_stabilizing_mask_matches_the_definition():
     for i, j in [(0, 0), (5, 3), (12, 1), (20, 30), (3, 2), (8, 10)]:
         K = np.array([[K1[j], K2[i]]])
         rho = np.sqrt(g) * np.abs(np.linalg.eigvals(A - B @ K)).max()
-        assert abs(rho - at.spectral_radius[i, j]) < 1e-12 * max(1.0, rho)
+        assert abs(rho - at.discounted_radius[i, j]) < 1e-12 * max(1.0, rho)
         if abs(rho - 1) > 1e-9:
             assert at.stabilizing[i, j] == (rho < 1)
 
@@ -100,7 +100,7 @@ def test_the_reported_indefinite_gain():
     # issue 9: K = (13.17, 18.49), rho = 0.94, eigenvalues about -5976 and 55641
     lqr = systems.pendulum()
     at = curvature_atlas(lqr, [13.17], [18.49])
-    assert at.stabilizing[0, 0] and abs(at.spectral_radius[0, 0] - 0.94) < 0.005
+    assert at.stabilizing[0, 0] and abs(at.discounted_radius[0, 0] - 0.94) < 0.005
     lam = at.hessian_eigenvalues[0, 0]
     assert abs(lam[0] + 5976) < 5 and abs(lam[1] - 55641) < 5
 
@@ -124,7 +124,7 @@ def test_ill_conditioned_points_are_flagged_not_warned():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         at = curvature_atlas(lqr, [K[0]], [K[1]])
-    assert at.stabilizing[0, 0] and 1 - at.spectral_radius[0, 0] < 1e-5
+    assert at.stabilizing[0, 0] and 1 - at.discounted_radius[0, 0] < 1e-5
     assert at.ill_conditioned[0, 0]
     assert not any(issubclass(w.category, IllConditionedWarning) for w in caught)
     _, coarse = pendulum_atlas()

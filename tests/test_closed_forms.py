@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import LQR, METHODS, structured, unvec, vec
+from lqrlib import BACKENDS, LQR, structured, unvec, vec
 
 GRID = list(itertools.product([1, 3, 8], [1, 2, 3], [0.5, 0.9, 0.99], [0.9, 1.3]))
 GRID_IDS = [f"n{n}-m{m}-g{g}-rho{r}" for n, m, g, r in GRID]
@@ -31,18 +31,18 @@ def case(n, m, gamma, rho):
     return lqr, make_stabilizing_gain(lqr, seed)
 
 
-def cost_fn(lqr, method):
-    return lambda th: lqr.cost(unvec(th, lqr.m, lqr.n), method=method)
+def cost_fn(lqr, backend):
+    return lambda th: lqr.cost(unvec(th, lqr.m, lqr.n), backend=backend)
 
 
 # -- Eq 8, Eq 18 and the cost ----------------------------------------------------
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n, m, gamma, rho", SMALL + [(8, 2, 0.9, 0.9), (8, 3, 0.99, 1.3)])
-def test_value_matrix_and_covariance_solve_their_equations(n, m, gamma, rho, method):
+def test_value_matrix_and_covariance_solve_their_equations(n, m, gamma, rho, backend):
     lqr, K = case(n, m, gamma, rho)
-    P, Sigma = lqr.value_matrix(K, method), lqr.state_covariance(K, method)
+    P, Sigma = lqr.value_matrix(K, backend), lqr.state_covariance(K, backend)
     Acl = lqr.A - lqr.B @ K
     res8 = P - (lqr.Q + K.T @ lqr.R @ K + gamma * Acl.T @ P @ Acl)
     res18 = Sigma - gamma * Acl @ Sigma @ Acl.T - (lqr.Sigma0 + gamma / (1 - gamma) * lqr.Sigma_w)
@@ -52,18 +52,18 @@ def test_value_matrix_and_covariance_solve_their_equations(n, m, gamma, rho, met
     torch.testing.assert_close(lqr.closed_loop(K), Acl)
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n, m, gamma, rho", SMALL)
-def test_cost_identities(n, m, gamma, rho, method):
+def test_cost_identities(n, m, gamma, rho, backend):
     """J = tr(P S0) + gamma/(1-gamma) tr(P Sigma_w) = tr((Q + K'RK) Sigma)."""
     lqr, K = case(n, m, gamma, rho)
-    P, Sigma = lqr.value_matrix(K, method), lqr.state_covariance(K, method)
-    J = float(lqr.cost(K, method))
+    P, Sigma = lqr.value_matrix(K, backend), lqr.state_covariance(K, backend)
+    J = float(lqr.cost(K, backend))
     by_P = float(torch.trace(P @ lqr.Sigma0) + gamma / (1 - gamma) * torch.trace(P @ lqr.Sigma_w))
     by_Sigma = float(torch.trace((lqr.Q + K.T @ lqr.R @ K) @ Sigma))
     assert J == pytest.approx(by_P, rel=1e-12)
     assert J == pytest.approx(by_Sigma, rel=1e-11)
-    assert lqr.cost(K, method).dim() == 0
+    assert lqr.cost(K, backend).dim() == 0
 
 
 def test_cost_against_discounted_series():
@@ -94,18 +94,18 @@ def test_gain_as_vec_or_matrix_and_cache_keys():
 # -- gradient and Hessian against autograd -----------------------------------------
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n, m, gamma, rho", GRID, ids=GRID_IDS)
-def test_grad_and_hessian_against_autograd(n, m, gamma, rho, method):
+def test_grad_and_hessian_against_autograd(n, m, gamma, rho, backend):
     lqr, K = case(n, m, gamma, rho)
     th = vec(K).clone()
-    f = cost_fn(lqr, method)
+    f = cost_fn(lqr, backend)
     g_ad = torch.autograd.functional.jacobian(f, th)
     H_ad = torch.autograd.functional.hessian(f, th)
-    assert rel_err(lqr.grad(K, method), g_ad) < 1e-10
-    assert rel_err(lqr.hessian(K, method), H_ad) < 1e-10
+    assert rel_err(lqr.grad(K, backend), g_ad) < 1e-10
+    assert rel_err(lqr.hessian(K, backend), H_ad) < 1e-10
     # Gauss-Newton alone is not the Hessian away from the optimum
-    assert rel_err(lqr.gauss_newton(K, method), H_ad) > 1e-2
+    assert rel_err(lqr.gauss_newton(K, backend), H_ad) > 1e-2
 
 
 def test_autograd_through_gain_with_grad():
@@ -123,9 +123,9 @@ def test_autograd_through_gain_with_grad():
 FD_GRID = [c for c in GRID if c[0] in (1, 8) or c[1] == 2]
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n, m, gamma, rho", FD_GRID)
-def test_grad_and_hessian_against_finite_differences(n, m, gamma, rho, method):
+def test_grad_and_hessian_against_finite_differences(n, m, gamma, rho, backend):
     """Central differences, step 1e-5: of the cost for the gradient, of the gradient for the Hessian.
 
     The truncation error is O(h^2) (measured about 1e-7 relative at worst on this grid).
@@ -133,10 +133,10 @@ def test_grad_and_hessian_against_finite_differences(n, m, gamma, rho, method):
     lqr, K = case(n, m, gamma, rho)
     th, h = vec(K).clone(), 1e-5
     eye = torch.eye(m * n, dtype=th.dtype)
-    g_fd = torch.stack([(lqr.cost(th + h * e, method) - lqr.cost(th - h * e, method)) / (2 * h) for e in eye])
-    H_fd = torch.stack([(lqr.grad(th + h * e, method) - lqr.grad(th - h * e, method)) / (2 * h) for e in eye])
-    assert rel_err(lqr.grad(K, method), g_fd) < 1e-6
-    assert rel_err(lqr.hessian(K, method), H_fd) < 1e-6
+    g_fd = torch.stack([(lqr.cost(th + h * e, backend) - lqr.cost(th - h * e, backend)) / (2 * h) for e in eye])
+    H_fd = torch.stack([(lqr.grad(th + h * e, backend) - lqr.grad(th - h * e, backend)) / (2 * h) for e in eye])
+    assert rel_err(lqr.grad(K, backend), g_fd) < 1e-6
+    assert rel_err(lqr.hessian(K, backend), H_fd) < 1e-6
 
 
 # -- pieces of the Hessian ---------------------------------------------------------
@@ -148,7 +148,7 @@ def test_gradient_gauss_newton_and_residual_formulas(n, m, gamma, rho):
     P, Sigma = lqr.value_matrix(K), lqr.state_covariance(K)
     E = lqr.R @ K - gamma * lqr.B.T @ P @ (lqr.A - lqr.B @ K)
     torch.testing.assert_close(lqr.residual(K), E, rtol=1e-12, atol=1e-14)
-    torch.testing.assert_close(lqr.natural_direction(K), 2 * E, rtol=1e-12, atol=1e-14)
+    torch.testing.assert_close(lqr.natural_direction(K), -2 * E, rtol=1e-12, atol=1e-14)  # a descent direction
     torch.testing.assert_close(lqr.grad(K), vec(2 * E @ Sigma), rtol=1e-12, atol=1e-14)
     G = lqr.R + gamma * lqr.B.T @ P @ lqr.B
     GN = lqr.gauss_newton(K)
@@ -236,31 +236,31 @@ def test_repeated_eigenvalues():
 # -- Hessian-vector products --------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("n, m, gamma, rho", SMALL + [(8, 3, 0.9, 0.9)])
-def test_hvp_against_hessian(n, m, gamma, rho, method):
+def test_hvp_against_hessian(n, m, gamma, rho, backend):
     lqr, K = case(n, m, gamma, rho)
-    H = lqr.hessian(K, method)
+    H = lqr.hessian(K, backend)
     gen = torch.Generator().manual_seed(7)
     v = torch.randn(m * n, generator=gen, dtype=torch.float64)
     Vb = torch.randn(2, 3, m, n, generator=gen, dtype=torch.float64)
     # vec-shaped
-    out = lqr.hvp(K, v, method)
+    out = lqr.hvp(K, v, backend)
     assert out.shape == (m * n,)
     assert rel_err(out, H @ v) < 1e-10
     # matrix-shaped
-    out = lqr.hvp(K, unvec(v, m, n), method)
+    out = lqr.hvp(K, unvec(v, m, n), backend)
     assert out.shape == (m, n)
     assert rel_err(out, unvec(H @ v, m, n)) < 1e-10
     # batched matrices and batched vecs
-    out = lqr.hvp(K, Vb, method)
+    out = lqr.hvp(K, Vb, backend)
     assert out.shape == (2, 3, m, n)
     assert rel_err(out, unvec(vec(Vb) @ H.T, m, n)) < 1e-10
-    out = lqr.hvp(K, vec(Vb), method)
+    out = lqr.hvp(K, vec(Vb), backend)
     assert out.shape == (2, 3, m * n)
     assert rel_err(out, vec(Vb) @ H.T) < 1e-10
     # numpy directions are accepted
-    assert rel_err(lqr.hvp(K, v.numpy(), method), H @ v) < 1e-10
+    assert rel_err(lqr.hvp(K, v.numpy(), backend), H @ v) < 1e-10
 
 
 @pytest.mark.parametrize("n, m, gamma, rho", [(3, 2, 0.9, 0.9), (8, 1, 0.99, 1.3)])
@@ -274,8 +274,8 @@ def test_hvp_against_autograd_double_backward(n, m, gamma, rho):
 # -- dtypes and devices ---------------------------------------------------------------
 
 
-@pytest.mark.parametrize("method", METHODS)
-def test_float32_system_keeps_float32(method):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_float32_system_keeps_float32(backend):
     lqr64 = make_lqr(4, 2, 5, 0.9, rho=0.8)
     lqr = make_lqr(4, 2, 5, 0.9, rho=0.8, dtype=torch.float32)
     assert lqr.dtype == torch.float32 and lqr.A.dtype == torch.float32
@@ -284,12 +284,12 @@ def test_float32_system_keeps_float32(method):
     V = torch.ones(2, 4)
     for name in ("value_matrix", "state_covariance", "cost", "residual", "grad", "gauss_newton",
                  "transition_term", "hessian"):
-        out = getattr(lqr, name)(K, method)
+        out = getattr(lqr, name)(K, backend)
         assert out.dtype == torch.float32, name
-        assert rel_err(out, getattr(lqr64, name)(K64, method)) < 1e-3, name
-    assert lqr.hvp(K, V, method).dtype == torch.float32
+        assert rel_err(out, getattr(lqr64, name)(K64, backend)) < 1e-3, name
+    assert lqr.hvp(K, V, backend).dtype == torch.float32
     # a float64 gain is computed in the system's dtype
-    assert lqr.grad(K64, method).dtype == torch.float32
+    assert lqr.grad(K64, backend).dtype == torch.float32
     Kstar = lqr.optimal_gain()
     assert Kstar.dtype == torch.float32
     assert rel_err(Kstar, lqr64.optimal_gain()) < 1e-4

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import LQRInputError, NotStabilizingError, experiments, optimizers, systems
+from lqrlib import LQRInputError, NotStabilizingError, harness, optimizers, systems
 from lqrlib.linalg import vec
 from lqrlib.response import closed_loop_response
 
@@ -116,7 +116,7 @@ def test_textbook_armijo_accepts_only_true_decreases():
     # amount, checked by the independent integral of the gradient
     lqr = systems.pendulum()
     K_star = lqr.optimal_gain()
-    K0 = experiments.draw_starts(lqr, K_star, 1, 0.5, 3)[0]
+    K0 = harness.draw_starts(lqr, K_star, 1, 0.5, 3)[0]
     h = optimizers.run(lqr, K0, "gradient", K_star=K_star, tol=1e-7, max_iter=3000)
     for k in range(h.iterations - 5, h.iterations):
         K, K_new = h.gains[k], h.gains[k + 1]

@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import experiments, systems
+import protocols
+
+from lqrlib import harness, systems
 from lqrlib.errors import LQRInputError
 
 
 def test_check1_closed_forms_match_autograd():
-    c = experiments.autograd_check()
+    c = protocols.closed_forms_vs_autograd()
     for method in ("structured", "kronecker"):
         assert c.grad[method] < 1e-12
         assert c.hessian[method] < 1e-12
@@ -23,7 +25,7 @@ def test_check1_closed_forms_match_autograd():
 
 
 def test_check2_pendulum_second_order_rules_converge():
-    comp = experiments.pendulum_check(rules=("natural", "gauss_newton", "newton"))
+    comp = protocols.pendulum_four_rules(rules=("natural", "gauss_newton", "newton"))
     assert len(comp.starts) == 5
     for rule, hs in comp.histories.items():
         for h in hs:
@@ -37,7 +39,7 @@ def test_check2_pendulum_second_order_rules_converge():
 
 
 def test_check3_lambda_share_and_convergence():
-    comp = experiments.random_gn_vs_newton(starts=3)
+    comp = protocols.random_gn_vs_newton(starts=3)
     share = comp.settings["lambda_share_at_starts"]
     assert share.shape == (3,) and np.all((share > 0) & (share < 1.5))
     for hs in comp.histories.values():
@@ -45,60 +47,60 @@ def test_check3_lambda_share_and_convergence():
 
 
 def test_check4_timing_and_notes():
-    t = experiments.hessian_timing([8, 32], methods=("kronecker", "structured"), family="reconstruction", repeats=1)
+    t = protocols.hessian_assembly_timing([8, 32], backends=("kronecker", "structured"), family="reconstruction", repeats=1)
     assert all(math.isfinite(x) and x > 0 for x in (t.seconds["kronecker"][0], t.seconds["structured"][0]))
     # random_system(32, 1, 32) has no computable K* in float64: recorded, not timed silently
     assert 32 in t.notes and "not computable" in t.notes[32]
-    s = experiments.hessian_timing([8, 16, 24], methods=("structured",), family="stable", repeats=1)
+    s = protocols.hessian_assembly_timing([8, 16, 24], backends=("structured",), family="stable", repeats=1)
     assert all(math.isfinite(x) for x in s.seconds["structured"])
     with pytest.raises(LQRInputError, match="family"):
-        experiments.hessian_timing([8], family="nope")
+        protocols.hessian_assembly_timing([8], family="nope")
 
 
 def test_fit_exponent_recovers_a_power_law():
     n = np.array([10, 20, 40, 80])
-    assert experiments.fit_exponent(n, 3e-7 * n**3.0) == pytest.approx(3.0, abs=1e-12)
+    assert harness.fit_exponent(n, 3e-7 * n**3.0) == pytest.approx(3.0, abs=1e-12)
     with pytest.raises(LQRInputError, match="at least 2"):
-        experiments.fit_exponent([8], [1.0])
+        harness.fit_exponent([8], [1.0])
 
 
 def test_draw_starts_are_stabilizing_and_seeded():
     lqr = systems.pendulum()
     K_star = lqr.optimal_gain()
-    a = experiments.draw_starts(lqr, K_star, 4, 0.5, seed=3)
-    b = experiments.draw_starts(lqr, K_star, 4, 0.5, seed=3)
+    a = harness.draw_starts(lqr, K_star, 4, 0.5, seed=3)
+    b = harness.draw_starts(lqr, K_star, 4, 0.5, seed=3)
     assert len(a) == 4 and all(lqr.is_stabilizing(K) for K in a)
     assert all(torch.equal(x, y) for x, y in zip(a, b))
     with pytest.raises(LQRInputError, match="gamma-stabilizing in max_draws"):
-        experiments.draw_starts(lqr, K_star, 3, 1e4, seed=0, max_draws=5)
+        harness.draw_starts(lqr, K_star, 3, 1e4, seed=0, max_draws=5)
     with pytest.raises(LQRInputError, match="count"):
-        experiments.draw_starts(lqr, K_star, 0, 0.5, seed=0)
+        harness.draw_starts(lqr, K_star, 0, 0.5, seed=0)
 
 
 def test_building_fixed_protocol_small():
-    comp = experiments.building_comparison(rules=("gauss_newton",), starts=2, iterations=12)
+    comp = protocols.building_comparison(rules=("gauss_newton",), starts=2, iterations=12)
     for h in comp.histories["gauss_newton"]:
-        assert h.iterations == 12 and h.step_rule == "fixed"
+        assert h.iterations == 12 and h.line_search == "fixed"
         # fixed step 0.5: the error ratio tends to 1 - 0.5
         assert abs(h.error[-1] / h.error[-2] - 0.5) < 0.02
     with pytest.raises(LQRInputError, match="protocol"):
-        experiments.building_comparison(protocol="adaptive")
+        protocols.building_comparison(protocol="adaptive")
 
 
 def test_reference_solvers_on_a_stable_system():
-    out = experiments.reference_solvers(systems.stable_random_system(6, 2, 0), repeats=1)
+    out = protocols.reference_solvers(systems.stable_random_system(6, 2, 0), repeats=1)
     assert out["riccati_seconds"] > 0 and out["hewer_converged"]
 
 
 def test_peak_memory_sees_the_kronecker_matrix():
     n = 48  # large enough that the n^2 x n^2 matrix dwarfs the ~5 MB first-use overhead of LAPACK
     need = (n * n) ** 2 * 8  # one n^2 x n^2 float64 matrix
-    assert experiments.hessian_peak_memory(n, 1, "kronecker") >= need
-    assert experiments.hessian_peak_memory(n, 1, "structured") < need
+    assert protocols.hessian_peak_memory(n, 1, "kronecker") >= need
+    assert protocols.hessian_peak_memory(n, 1, "structured") < need
 
 
 def test_iteration_cost_shapes():
-    cost = experiments.iteration_cost([6, 10], rules=("natural", "newton"), repeats=1)
+    cost = protocols.iteration_cost([6, 10], rules=("natural", "newton"), repeats=1)
     assert set(cost) == {"natural", "newton"}
     assert all(len(v) == 2 and all(t > 0 for t in v) for v in cost.values())
 
@@ -109,13 +111,13 @@ def test_iteration_cost_shapes():
 def test_newton_spread_sweep_matches_an_independent_newton_step():
     lqr = systems.shear_building(n_stories=4)
     K_star = lqr.optimal_gain()
-    sw = experiments.newton_spread_sweep(lqr, (0.02, 0.3), starts=4, iterations=10)
+    sw = protocols.newton_spread_sweep(lqr, (0.02, 0.3), starts=4, iterations=10)
     assert sw.distance.shape == (2, 4) and list(sw.found) == [4, 4]
     for i in range(2):
         for j, K0 in enumerate(sw.starts[i]):
             assert lqr.is_stabilizing(K0)
             # the literal Kronecker forms (Eqs 16, 19, 21-23), not the structured ones the sweep uses
-            H = lqr.hessian(K0, method="kronecker")
+            H = lqr.hessian(K0, backend="kronecker")
             g = lqr.grad(K0)
             lam = torch.linalg.eigvalsh(H)
             assert sw.min_eig[i, j] == pytest.approx(float(lam[0]), rel=1e-8, abs=1e-10 * float(lam.abs().max()))
@@ -134,47 +136,47 @@ def test_newton_spread_sweep_matches_an_independent_newton_step():
 
 def test_newton_spread_sweep_relative_scale_and_fewer_starts():
     lqr = systems.shear_building(n_stories=3)
-    sw = experiments.newton_spread_sweep(lqr, (0.1,), relative=True, starts=3, iterations=5)
+    sw = protocols.newton_spread_sweep(lqr, (0.1,), relative=True, starts=3, iterations=5)
     assert sw.scales[0] == pytest.approx(0.1 * sw.K_star_norm / math.sqrt(lqr.m * lqr.n), rel=1e-12)
     d = sw.distance[0]
     assert np.all(d < 10 * 0.1 * sw.K_star_norm)
     # far too wide: no stabilizing start in 3 draws, reported as NaN, not as a number
-    far = experiments.newton_spread_sweep(lqr, (1e6,), starts=2, max_draws=3)
+    far = protocols.newton_spread_sweep(lqr, (1e6,), starts=2, max_draws=3)
     assert far.found[0] == 0 and math.isnan(far.share_leaving()[0]) and math.isnan(far.median_step_ratio()[0])
     with pytest.raises(LQRInputError, match="spreads"):
-        experiments.newton_spread_sweep(lqr, (0.1, -1.0))
+        protocols.newton_spread_sweep(lqr, (0.1, -1.0))
     with pytest.raises(LQRInputError, match="spreads"):
-        experiments.newton_spread_sweep(lqr, ())
+        protocols.newton_spread_sweep(lqr, ())
     with pytest.raises(LQRInputError, match="starts"):
-        experiments.newton_spread_sweep(lqr, (0.1,), starts=0)
+        protocols.newton_spread_sweep(lqr, (0.1,), starts=0)
 
 
 def test_slicot_building_is_nearly_quadratic_for_newton():
     # |B|_F ~ 1.3e-4: near K* a unit Newton step lands on K* (step ratio 1) and never leaves the set
     lqr = systems.slicot_building()
-    sw = experiments.newton_spread_sweep(lqr, (0.02, 0.5), starts=3, iterations=8)
+    sw = protocols.newton_spread_sweep(lqr, (0.02, 0.5), starts=3, iterations=8)
     assert np.all(sw.definite) and not sw.run_leaves.any() and not sw.first_leaves.any()
     assert np.all(np.abs(sw.step_ratio - 1) < 0.01), sw.step_ratio
     assert np.all(sw.final_error < 1e-10)
 
 
 def test_reference_gains_value_iteration_and_scipy():
-    r = experiments.reference_gains(sizes=(8, 48), max_iter=5000)
+    r = protocols.value_iteration_vs_scipy(sizes=(8, 48), max_iter=5000)
     # n = 8: value iteration meets its test and agrees with scipy; both stabilizing
     assert r.vi_stopped(0) and r.vi_change[0] <= 1e-14 and r.vi_rho[0] < 1 and r.scipy_rho[0] < 1
     assert r.gain_gap[0] < 1e-10 and r.optimal_gain_error[0] == ""
     lqr = systems.random_system(8, 1, 8)
-    assert r.vi_rho[0] == pytest.approx(lqr.spectral_radius(lqr.optimal_gain()), rel=1e-10)
+    assert r.vi_rho[0] == pytest.approx(lqr.discounted_radius(lqr.optimal_gain()), rel=1e-10)
     # n = 48: no reference is stabilizing in float64, and optimal_gain says so instead of returning a gain
     assert not r.vi_stopped(1) and r.vi_rho[1] > 1 and r.scipy_rho[1] > 1
     assert r.optimal_gain_error[1] != ""
     with pytest.raises(LQRInputError, match="max_iter"):
-        experiments.reference_gains(sizes=(8,), max_iter=0)
+        protocols.value_iteration_vs_scipy(sizes=(8,), max_iter=0)
 
 
 def test_seconds_per_update_counts_moving_updates_only():
     lqr = systems.slicot_building()
-    comp = experiments.building_comparison(lqr=lqr, rules=("newton", "gauss_newton"), starts=2, iterations=12)
+    comp = protocols.building_comparison(lqr=lqr, rules=("newton", "gauss_newton"), starts=2, iterations=12)
     # Gauss-Newton with step 0.5 moves K at every update: the plain average
     gn = comp.seconds_per_update("gauss_newton")
     plain = np.mean([h.time[-1] / h.iterations for h in comp.histories["gauss_newton"]])

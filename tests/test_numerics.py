@@ -2,7 +2,7 @@
 
 One test class per case of the issue, each on several instances of our own,
 against independent references: the literal Kronecker solve in mpmath at 50
-to 60 digits (:func:`lqrlib.kronecker.reference`), a Newton-Kleinman
+to 60 digits (:func:`lqrlib.accuracy.reference`), a Newton-Kleinman
 iteration in mpmath for K*, or facts (a gain that stabilizes, a grid of gains
 that does not).
 """
@@ -26,7 +26,7 @@ from lqrlib import (
     NotStabilizingError,
     RiccatiAccuracyError,
     SteinSolver,
-    kronecker,
+    accuracy,
     structured,
     systems,
 )
@@ -88,8 +88,8 @@ class TestNonNormalClosedLoops:
 
     @pytest.mark.parametrize("cond, seed", [(1e5, 2), (1e6, 3), (3e5, 4)])
     def test_schur_fallback_matches_mpmath(self, cond, seed):
-        lqr, K = kronecker.margin_system(0.05, cond=cond, n=3, m=1, seed=seed)
-        ref = kronecker.reference(lqr, K, dps=60)
+        lqr, K = accuracy.margin_system(0.05, cond=cond, n=3, m=1, seed=seed)
+        ref = accuracy.reference(lqr, K, dps=60)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
             pt = lqr.at(K)
@@ -108,11 +108,11 @@ class TestNonNormalClosedLoops:
         lo, hi = 0.0, 1e-6  # bisect t so that the spectral radius is 0.967
         for _ in range(60):
             mid = (lo + hi) / 2
-            lo, hi = (mid, hi) if lqr.spectral_radius(K_star + mid * D) < 0.967 else (lo, mid)
+            lo, hi = (mid, hi) if lqr.discounted_radius(K_star + mid * D) < 0.967 else (lo, mid)
         K = K_star + lo * D
         assert lqr.is_stabilizing(K)
         with pytest.raises(NotStabilizingError, match="did not decay"):
-            SteinSolver(lqr.closed_loop(K), lqr.gamma, method="doubling", warn=False)
+            SteinSolver(lqr.closed_loop(K), lqr.gamma, algorithm="doubling", warn=False)
         # the default path evaluates it, and says that float64 cannot be trusted here
         with pytest.warns(IllConditionedWarning, match=r"ill-conditioned.*Schur method"):
             J = lqr.cost(K)
@@ -132,13 +132,13 @@ class TestNonNormalClosedLoops:
         Am = (0.3 * torch.randn(4, 4, generator=torch.Generator().manual_seed(1), dtype=torch.float64)).requires_grad_()
         Cm = torch.eye(4, dtype=torch.float64).requires_grad_()
         for adjoint in (False, True):
-            f = lambda A, C: getattr(SteinSolver(A, 0.9, method="schur"), "solve_adjoint" if adjoint else "solve")(C)
+            f = lambda A, C: getattr(SteinSolver(A, 0.9, algorithm="schur"), "solve_adjoint" if adjoint else "solve")(C)
             assert torch.autograd.gradcheck(f, (Am, Cm))
             assert torch.autograd.gradgradcheck(f, (Am, Cm))
 
     def test_autograd_hessian_of_cost_on_schur_path(self):
-        lqr, K = kronecker.margin_system(0.05, cond=1e5, n=3, m=1, seed=2)
-        ref = kronecker.reference(lqr, K, dps=60)
+        lqr, K = accuracy.margin_system(0.05, cond=1e5, n=3, m=1, seed=2)
+        ref = accuracy.reference(lqr, K, dps=60)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
             H = torch.autograd.functional.hessian(lambda k: lqr.cost(k.reshape(1, 3)), K.reshape(-1).clone())
@@ -151,7 +151,7 @@ class TestNonNormalClosedLoops:
     @pytest.mark.parametrize("rho, cond", [(1.0 + 1e-9, 1.0), (1.01, 1e5), (2.0, 1e5)])
     def test_refusals_agree_with_is_stabilizing(self, rho, cond):
         # (with cond(W) = 1e5 the eigenvalues themselves are only known to ~1e-6)
-        lqr, _ = kronecker.margin_system(0.05, cond=cond, n=3, m=1, seed=2)
+        lqr, _ = accuracy.margin_system(0.05, cond=cond, n=3, m=1, seed=2)
         A = lqr.A * (rho / 0.95)
         bad = LQR(A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma)
         K = torch.zeros(1, 3, dtype=torch.float64)
@@ -159,7 +159,7 @@ class TestNonNormalClosedLoops:
         with pytest.raises(NotStabilizingError, match="not gamma-stabilizing"):
             bad.cost(K)
         with pytest.raises(NotStabilizingError, match="not a contraction.*Schur form"):
-            SteinSolver(bad.closed_loop(K), bad.gamma, method="schur")
+            SteinSolver(bad.closed_loop(K), bad.gamma, algorithm="schur")
 
 
 # -- case 2: the eigenbasis contraction of Lambda in float32 ------------------------
@@ -177,10 +177,10 @@ class TestEigenbasisThreshold:
         A = np.array([[l1, c], [0.0, l2]])
         lqr = LQR(A, [[0.3], [1.0]], I2, [[1.0]], I2, I2, 0.9)
         K = np.zeros((1, 2))
-        ref = kronecker.reference(lqr, K)
+        ref = accuracy.reference(lqr, K)
         cond_w = float(torch.linalg.cond(torch.linalg.eig(torch.as_tensor(A))[1]))
         assert 1e3 < cond_w < structured.COND_MAX  # below the float64 limit, far above float32's
-        errs = kronecker.relative_errors(lqr, K, ref, torch.float32)
+        errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
         assert not errs["warned"] and errs["lambda_path"] == "directions"
         assert errs["hessian"] < 1e-5 and errs["hvp"] < 1e-5
         # Lambda itself (float32 takes the directional path here) ...
@@ -206,11 +206,11 @@ class TestValueIteration:
     def test_unobserved_unstable_mode_raises(self, A, B, Q):
         n, m = B.shape
         lqr = LQR(A, B, Q, np.eye(m), np.eye(n), np.eye(n), 0.9)
-        with pytest.raises(RiccatiAccuracyError, match=r"not gamma-stabilizing.*method='riccati'"):
-            lqr.optimal_gain(method="value_iteration")
+        with pytest.raises(RiccatiAccuracyError, match=r"not gamma-stabilizing.*solver='riccati'"):
+            lqr.optimal_gain(solver="value_iteration")
         # the stabilizing solution exists, and the Riccati method returns it
         K = lqr.optimal_gain()
-        assert lqr.spectral_radius(K) < 1
+        assert lqr.discounted_radius(K) < 1
         np.testing.assert_allclose(K.numpy(), mp_optimal_gain(lqr, K), rtol=1e-9, atol=1e-12)
         assert not issubclass(RiccatiAccuracyError, NoStabilizingGainError)
 
@@ -220,7 +220,7 @@ class TestValueIteration:
         lqr = LQR(A, I2, 0 * I2, I2, I2, I2, 0.9)
         P = value_iteration(lqr)
         assert float(P.abs().max()) == 0.0
-        assert float(lqr.optimal_gain(method="value_iteration").abs().max()) == 0.0
+        assert float(lqr.optimal_gain(solver="value_iteration").abs().max()) == 0.0
         assert float(lqr.optimal_gain().abs().max()) < 1e-14
 
 
@@ -233,7 +233,7 @@ class TestExpensiveControl:
     def test_gain_accurate_and_no_false_claim(self, R, B):
         lqr = LQR(np.diag([1.2, 0.5]), B, I2, [[R]], I2, I2, 0.9)
         K, P = lqr.optimal_gain(return_value_matrix=True)
-        assert lqr.spectral_radius(K) < 1
+        assert lqr.discounted_radius(K) < 1
         assert riccati_residual(lqr, P) < 1e-12
         ref = mp_optimal_gain(lqr, K)
         assert abs(K[0, 0].item() - ref[0, 0]) <= 1e-9 * abs(ref[0, 0])
@@ -263,7 +263,7 @@ class TestStabilizability:
         # a gain of order 1 / b1 stabilizes, as the test must then admit
         assert lqr.is_stabilizing(np.array([[0.3 / b1, 0.0]]))
         K = lqr.optimal_gain()
-        assert lqr.spectral_radius(K) < 1
+        assert lqr.discounted_radius(K) < 1
         np.testing.assert_allclose(K.numpy(), mp_optimal_gain(lqr, K), rtol=1e-6)
 
     @pytest.mark.parametrize("gap", [1e-10, 1e-6, 1e-3])
@@ -305,9 +305,9 @@ class TestIllConditionedWarning:
     @pytest.mark.parametrize("margin", [1e-1, 1e-3, 1e-5, 1e-7, 1e-9, 1e-11, 1e-13])
     def test_contract_float64(self, margin, cond):
         """No warning => relative error below 1e-6; a warning whenever the estimate says so."""
-        lqr, K = kronecker.margin_system(margin, cond=cond, n=3, m=1, seed=1)
-        ref = kronecker.reference(lqr, K, dps=60)
-        errs = kronecker.relative_errors(lqr, K, ref, torch.float64)
+        lqr, K = accuracy.margin_system(margin, cond=cond, n=3, m=1, seed=1)
+        ref = accuracy.reference(lqr, K, dps=60)
+        errs = accuracy.relative_errors(lqr, K, ref, torch.float64)
         warned = errs["warned"]
         worst = max(errs[k] for k in ("cost", "grad", "hessian", "hvp"))
         if not warned:
@@ -320,9 +320,9 @@ class TestIllConditionedWarning:
 
     @pytest.mark.parametrize("margin", [1e-1, 1e-2, 1e-3, 1e-4, 1e-6])
     def test_contract_float32(self, margin):
-        lqr, K = kronecker.margin_system(margin, cond=3.0, n=3, m=1, seed=2)
-        ref = kronecker.reference(lqr, K, dps=50)
-        errs = kronecker.relative_errors(lqr, K, ref, torch.float32)
+        lqr, K = accuracy.margin_system(margin, cond=3.0, n=3, m=1, seed=2)
+        ref = accuracy.reference(lqr, K, dps=50)
+        errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
         warned = errs["warned"]
         worst = max(errs[k] for k in ("cost", "grad", "hessian", "hvp"))
         if not warned:
@@ -331,7 +331,7 @@ class TestIllConditionedWarning:
             assert warned
 
     def test_message(self):
-        lqr, K = kronecker.margin_system(1e-12, n=3, seed=1)
+        lqr, K = accuracy.margin_system(1e-12, n=3, seed=1)
         with pytest.warns(IllConditionedWarning, match=r"relative error up to about .* in torch\.float64 \(bound 1e-06"):
             lqr.cost(K)
 

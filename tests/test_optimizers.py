@@ -3,7 +3,7 @@
 Systems come from :mod:`lqrlib.systems` (scalar, pendulum, the reconstruction's
 random generator). Every assertion is a property that a wrong implementation
 would break: convergence to K*, stabilizing iterates, the Armijo inequality,
-descent of the damped Newton direction, Gauss-Newton = Hewer, closed-form
+descent of the damped Newton direction, unit-step Gauss-Newton = Hewer, closed-form
 first iterates on the scalar system, Newton-CG vs Newton, the History layout
 and the input checks.
 """
@@ -20,16 +20,16 @@ import torch
 from lqrlib import LQRInputError, NotStabilizingError, PolicyPoint
 from lqrlib.linalg import vec
 from lqrlib.optimizers import (
-    DAMPINGS,
     DEFAULT_INITIAL_STEP,
     RULES,
-    STEP_RULES,
     Armijo,
     History,
     armijo_step,
+    damped_solve,
     direction,
     hewer_update,
     run,
+    solve_direction,
 )
 from lqrlib.systems import pendulum, random_system, scalar
 
@@ -73,16 +73,16 @@ def _near_boundary(lqr, K_star, seed, target=0.999):
     V = torch.randn(*K_star.shape, generator=g, dtype=F64)
     V = V / torch.linalg.matrix_norm(V)
     lo, hi = 0.0, 1.0
-    while lqr.spectral_radius(K_star + hi * V) < 1:
+    while lqr.discounted_radius(K_star + hi * V) < 1:
         lo, hi = hi, 2 * hi
     for _ in range(80):
         mid = (lo + hi) / 2
-        if lqr.spectral_radius(K_star + mid * V) < target:
+        if lqr.discounted_radius(K_star + mid * V) < target:
             lo = mid
         else:
             hi = mid
     K = K_star + lo * V
-    rho = lqr.spectral_radius(K)
+    rho = lqr.discounted_radius(K)
     assert target - 1e-3 < rho < 1
     return K
 
@@ -105,8 +105,8 @@ def _indefinite_point(lqr, K_star, seed=0, scale=1.0):
 # iterations; 1e-6 is the reconstruction's pendulum tolerance.
 SYSTEMS = [("scalar", 0.3), ("pendulum", 0.5), ("random42", 0.3)]
 
-# Fixed-step cases of the brief: Gauss-Newton 0.5 and 1, Newton 1, Hewer.
-FIXED = [("gauss_newton", 0.5), ("gauss_newton", 1.0), ("newton", 1.0), ("hewer", None)]
+# Fixed-step cases of the brief: Gauss-Newton 0.5 and 1 (Hewer's policy iteration), Newton 1.
+FIXED = [("gauss_newton", 0.5), ("gauss_newton", 1.0), ("newton", 1.0)]
 
 
 def _tol(rule, name):
@@ -131,7 +131,7 @@ def test_every_rule_converges_with_armijo(name, scale, rule):
     lqr, K_star = _system(name)
     tol = _tol(rule, name)
     for K0 in _starts(lqr, K_star, 3, scale, seed=3):
-        h = run(lqr, K0, rule, step="armijo", K_star=K_star, tol=tol, max_iter=_max_iter(rule))
+        h = run(lqr, K0, rule, line_search="armijo", K_star=K_star, tol=tol, max_iter=_max_iter(rule))
         assert h.converged, (name, rule, h)
         assert h.error[-1] < tol
         assert float(torch.linalg.matrix_norm(h.K - K_star)) < tol
@@ -147,12 +147,11 @@ def test_second_order_rules_converge_with_fixed_steps(name, scale, rule, step_si
     # Undamped-region starts: a fixed unit Newton step from far away may leave
     # the stabilizing set (tested below), so start closer than for Armijo.
     for K0 in _starts(lqr, K_star, 3, scale / 3, seed=4):
-        h = run(lqr, K0, rule, step="fixed", step_size=step_size, K_star=K_star, tol=1e-8, max_iter=200)
+        h = run(lqr, K0, rule, line_search="fixed", step_size=step_size, K_star=K_star, tol=1e-8, max_iter=200)
         assert h.converged, (name, rule, step_size, h)
         assert h.error[-1] < 1e-8
-        assert h.step_rule == "fixed"
-        expected = 1.0 if step_size is None else step_size
-        np.testing.assert_array_equal(h.step[:-1], expected)
+        assert h.line_search == "fixed"
+        np.testing.assert_array_equal(h.step[:-1], step_size)
     if rule == "gauss_newton" and step_size == 0.5:
         # half steps contract the error by ~1/2 per iteration near K*: linear, not quadratic
         ratios = h.error[-4:] / h.error[-5:-1]
@@ -162,7 +161,7 @@ def test_second_order_rules_converge_with_fixed_steps(name, scale, rule, step_si
 def test_newton_is_quadratic_near_optimum():
     lqr, K_star = _system("random42")
     (K0,) = _starts(lqr, K_star, 1, 0.02, seed=0)
-    h = run(lqr, K0, "newton", step="fixed", step_size=1.0, K_star=K_star, tol=1e-12, max_iter=20)
+    h = run(lqr, K0, "newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=1e-12, max_iter=20)
     e = h.error
     assert h.converged
     # e_{k+1} <= C e_k^2 while the error is above rounding level (C ~ 1 here);
@@ -170,7 +169,7 @@ def test_newton_is_quadratic_near_optimum():
     for k in range(len(e) - 1):
         if e[k + 1] > 1e-13:
             assert e[k + 1] <= 5 * e[k] ** 2, (k, e)
-    gn = run(lqr, K0, "gauss_newton", step="fixed", step_size=1.0, K_star=K_star, tol=1e-12, max_iter=20)
+    gn = run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=1e-12, max_iter=20)
     assert gn.converged
 
 
@@ -189,17 +188,16 @@ def test_armijo_iterates_stay_stabilizing_from_near_boundary(name):
             h = run(lqr, K0, rule, K_star=K_star, tol=_tol(rule, name), max_iter=60)
             for K in h.gains:
                 assert lqr.is_stabilizing(K), (name, rule)
-                assert lqr.spectral_radius(K) < 1
+                assert lqr.discounted_radius(K) < 1
             assert np.all(np.isfinite(h.cost))
-            if rule != "hewer":
-                # Armijo: each accepted step decreases the cost. Near K* the
-                # decrease is below the rounding of J, so the separately rounded
-                # costs may tie or tick up by a rounding unit; the accurate
-                # difference (tested independently in test_cost_difference) may not.
-                eps_J = 1e-12 * np.abs(h.cost[:-1])
-                assert np.all(np.diff(h.cost) <= eps_J), (name, rule)
-                for K, K_new in zip(h.gains[:-1], h.gains[1:]):
-                    assert float(lqr.cost_difference(K, K_new)) <= 0, (name, rule)
+            # Armijo: each accepted step decreases the cost. Near K* the
+            # decrease is below the rounding of J, so the separately rounded
+            # costs may tie or tick up by a rounding unit; the accurate
+            # difference (tested independently in test_cost_difference) may not.
+            eps_J = 1e-12 * np.abs(h.cost[:-1])
+            assert np.all(np.diff(h.cost) <= eps_J), (name, rule)
+            for K, K_new in zip(h.gains[:-1], h.gains[1:]):
+                assert float(lqr.cost_difference(K, K_new)) <= 0, (name, rule)
 
 
 @pytest.mark.parametrize("params", [Armijo(), Armijo(c=0.5, shrink=0.7), Armijo(c=0.9, shrink=0.3, tries=60)])
@@ -209,7 +207,7 @@ def test_armijo_step_accepts_first_trial_satisfying_the_documented_rule(params):
     for seed in range(3):
         pt = lqr.at(_near_boundary(lqr, K_star, seed=seed, target=0.99))
         for rule, initial in [("gradient", 1e-2), ("gradient", 10.0), ("natural", 5.0), ("newton", 4.0)]:
-            D, _ = direction(pt, rule)
+            D = direction(pt, rule)
             a, new = armijo_step(lqr, pt, D, initial, params)
             slope = float(pt.grad @ vec(D))
             J0 = float(pt.cost)
@@ -243,7 +241,7 @@ def test_armijo_step_rejects_ascent_and_exhausted_searches():
     lqr, K_star = _system("random42")
     (K0,) = _starts(lqr, K_star, 1, 0.3, seed=1)
     pt = lqr.at(K0)
-    D, _ = direction(pt, "gradient")
+    D = direction(pt, "gradient")
     assert armijo_step(lqr, pt, -D, 1e-2) == (None, None)  # ascent direction
     assert armijo_step(lqr, pt, torch.zeros_like(D), 1.0) == (None, None)  # zero slope
     # one enormous trial only: leaves the stabilizing set, no acceptable step
@@ -266,8 +264,10 @@ def test_damped_newton_direction_is_descent_at_indefinite_hessian(name, damping)
     H, g = pt.hessian, pt.grad
     lam = torch.linalg.eigvalsh(H)
     assert lam[0] < 0 < lam[-1]
-    D, delta = direction(pt, "newton", damping)
-    assert D.shape == (lqr.m, lqr.n)
+    d = solve_direction(pt, "newton", damping)
+    D, delta = d.D, d.damping
+    torch.testing.assert_close(direction(pt, "newton", damping), D, rtol=0, atol=0)
+    assert not d.negative_curvature
     assert float(g @ vec(D)) < 0
     assert delta > 0
     eye = torch.eye(H.shape[0], dtype=F64)
@@ -296,7 +296,7 @@ def test_damped_newton_direction_is_descent_at_indefinite_hessian(name, damping)
 def test_newton_cg_direction_is_descent_at_indefinite_hessian():
     lqr, K_star = _system("random42")
     pt = lqr.at(_indefinite_point(lqr, K_star))
-    D, _ = direction(pt, "newton_cg")
+    D = direction(pt, "newton_cg")
     assert float(pt.grad @ vec(D)) < 0
 
 
@@ -305,9 +305,9 @@ def test_positive_definite_hessian_gets_no_damping():
     (K,) = _starts(lqr, K_star, 1, 0.01, seed=2)
     pt = lqr.at(K)
     assert float(torch.linalg.eigvalsh(pt.hessian)[0]) > 0
-    D0, d0 = direction(pt, "newton", "diagonal")
-    D1, d1 = direction(pt, "newton", "none")
-    assert d0 == 0.0 and d1 == 0.0
+    r0, r1 = solve_direction(pt, "newton", "diagonal"), solve_direction(pt, "newton", "none")
+    D0, D1 = r0.D, r1.D
+    assert r0.damping == 0.0 and r1.damping == 0.0
     torch.testing.assert_close(D0, D1, rtol=1e-10, atol=1e-14)
     exact = -torch.linalg.solve(pt.hessian, pt.grad)
     torch.testing.assert_close(vec(D0), exact, rtol=1e-10, atol=1e-14)
@@ -322,11 +322,15 @@ def test_positive_definite_hessian_gets_no_damping():
 def test_unit_step_gauss_newton_is_hewer(name, scale):
     lqr, K_star = _system(name)
     for K0 in _starts(lqr, K_star, 2, scale, seed=5):
-        gn = run(lqr, K0, "gauss_newton", step="fixed", step_size=1, tol=None, max_iter=5)
-        hw = run(lqr, K0, "hewer", tol=None, max_iter=5)
-        assert gn.iterations == hw.iterations == 5
+        gn = run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1, tol=None, max_iter=5)
+        hw = [K0]  # Hewer's policy iteration, by its own formula
+        for _ in range(5):
+            hw.append(hewer_update(lqr.at(hw[-1])))
+        assert gn.iterations == 5
         scale_K = max(1.0, float(K_star.abs().max()))
-        assert float((gn.gains - hw.gains).abs().max()) < 1e-10 * scale_K
+        assert float((gn.gains - torch.stack(hw)).abs().max()) < 1e-10 * scale_K
+        # policy iteration is monotone
+        assert np.all(np.diff(gn.cost) <= 1e-12 * gn.cost[0])
         # both actually move (the comparison is not trivially between constants)
         assert float((gn.gains[1] - gn.gains[0]).abs().max()) > 1e-3
 
@@ -340,9 +344,8 @@ def test_hewer_update_matches_formula(name):
         expected = g * torch.linalg.inv(R + g * B.T @ P @ B) @ B.T @ P @ A
         got = hewer_update(lqr.at(K))
         torch.testing.assert_close(got, expected, rtol=1e-10, atol=1e-12)
-        D, delta = direction(lqr.at(K), "hewer")
+        D = direction(lqr.at(K), "gauss_newton")
         torch.testing.assert_close(K + D, expected, rtol=1e-10, atol=1e-12)
-        assert delta == 0.0
     # K* is a fixed point
     torch.testing.assert_close(hewer_update(lqr.at(K_star)), K_star, rtol=1e-8, atol=1e-10)
 
@@ -408,7 +411,7 @@ def test_first_fixed_step_iterate_by_hand(scalar_case, rule, step_size):
         second = (_scalar_grad(k0 + h) - _scalar_grad(k0 - h)) / (2 * h)
         assert second > 0  # no damping at this start
         k1 = k0 - step_size * cf["grad"] / second
-    hist = run(lqr, [[k0]], rule, step="fixed", step_size=step_size, tol=None, max_iter=1)
+    hist = run(lqr, [[k0]], rule, line_search="fixed", step_size=step_size, tol=None, max_iter=1)
     assert hist.iterations == 1
     assert float(hist.gains[0]) == k0
     assert float(hist.gains[1]) == pytest.approx(k1, rel=1e-8, abs=1e-12)
@@ -432,9 +435,10 @@ def test_newton_cg_agrees_with_newton_near_optimum():
         assert lam_min > 0
         # the truncated CG step is within its residual tolerance of the Newton step:
         # |d_cg - d_N| <= |H d_cg + g| / lambda_min <= min(0.5, sqrt|g|) |g| / lambda_min
-        D_cg, flag = direction(pt, "newton_cg")
-        D_n, _ = direction(pt, "newton", "none")
-        assert flag == 0.0
+        cg = solve_direction(pt, "newton_cg")
+        D_cg = cg.D
+        D_n = direction(pt, "newton", "none")
+        assert not cg.negative_curvature
         gn = float(g.norm())
         eta = min(0.5, math.sqrt(gn)) * gn
         assert float((H @ vec(D_cg) + g).norm()) <= eta * (1 + 1e-8)
@@ -494,12 +498,13 @@ def test_history_fields(rule, diagnostics):
     N = h.iterations + 1
     assert h.iterations >= 1
     assert h.gains.shape == (N, lqr.m, lqr.n)
-    for arr in (h.cost, h.error, h.grad_norm, h.step, h.damping, h.lambda_share, h.min_eig, h.time):
+    for arr in (h.cost, h.error, h.grad_norm, h.step, h.damping, h.negative_curvature, h.lambda_share,
+                h.min_eig, h.time):
         assert isinstance(arr, np.ndarray) and arr.shape == (N,)
     torch.testing.assert_close(h.gains[0], K0, rtol=0, atol=0)
     torch.testing.assert_close(h.K, h.gains[-1], rtol=0, atol=0)
     assert h.rule == rule
-    assert h.step_rule == ("fixed" if rule == "hewer" else "armijo")
+    assert h.line_search == "armijo"
     assert h.damping_rule == ("diagonal" if rule == "newton" else "none")
     # time: nonnegative, nondecreasing
     assert h.time[0] >= 0 and np.all(np.diff(h.time) >= 0)
@@ -508,18 +513,17 @@ def test_history_fields(rule, diagnostics):
     assert np.all(np.isfinite(h.step[:-1])) and np.all(h.step[:-1] > 0)
     assert np.all(h.step[:-1] <= DEFAULT_INITIAL_STEP[rule])
     assert np.all(np.isfinite(h.damping[:-1])) and np.all(h.damping[:-1] >= 0)
-    if rule not in ("newton", "newton_cg"):
+    if rule != "newton":
         assert np.all(h.damping[:-1] == 0)
+    if rule != "newton_cg":
+        assert not h.negative_curvature.any()
     # cost, error, gradient norm recomputed from the gains
     for k in range(N):
         pt = lqr.at(h.gains[k])
         assert h.cost[k] == pytest.approx(float(pt.cost), rel=1e-12)
         assert h.grad_norm[k] == pytest.approx(float(pt.grad.norm()), rel=1e-10)
         assert h.error[k] == pytest.approx(float(torch.linalg.matrix_norm(h.gains[k] - K_star)), rel=1e-12)
-    if rule != "hewer":
-        assert np.all(np.diff(h.cost) <= 0)
-    else:
-        assert np.all(np.diff(h.cost) <= 1e-12 * h.cost[0])  # policy iteration is monotone too
+    assert np.all(np.diff(h.cost) <= 0)
     # Lambda share and smallest eigenvalue: where the Hessian was computed
     computed = diagnostics or rule == "newton"
     if computed:
@@ -586,7 +590,7 @@ def test_non_stabilizing_start_raises(pend):
     with pytest.raises(NotStabilizingError, match="K0 is not gamma-stabilizing"):
         run(lqr, K_bad, "gradient")
     with pytest.raises(ValueError, match="K0 is not gamma-stabilizing"):
-        run(lqr, K_bad, "newton", step="fixed")
+        run(lqr, K_bad, "newton", line_search="fixed")
 
 
 @pytest.mark.parametrize(
@@ -594,7 +598,8 @@ def test_non_stabilizing_start_raises(pend):
     [
         (dict(rule="newtn"), "rule"),
         (dict(rule="Newton"), "rule"),
-        (dict(rule="gradient", step="wolfe"), "step"),
+        (dict(rule="gradient", line_search="wolfe"), "line_search"),
+        (dict(rule="hewer"), "rule"),
         (dict(rule="newton", damping="levenberg"), "damping"),
         (dict(rule="gradient", damping=None), "damping"),
         (dict(rule="gradient", tol=0), "tol"),
@@ -610,7 +615,7 @@ def test_non_stabilizing_start_raises(pend):
         (dict(rule="gradient", max_iter="10"), "max_iter"),
         (dict(rule="gradient", step_size=0), "step_size"),
         (dict(rule="gradient", step_size=-0.1), "step_size"),
-        (dict(rule="natural", step="fixed", step_size=float("nan")), "step_size"),
+        (dict(rule="natural", line_search="fixed", step_size=float("nan")), "step_size"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_them(pend, kwargs, match):
@@ -620,10 +625,9 @@ def test_bad_arguments_raise_value_error_naming_them(pend, kwargs, match):
     assert isinstance(info.value, LQRInputError)
 
 
-def test_choice_constants():
-    assert set(STEP_RULES) == {"armijo", "fixed"}
-    assert set(DAMPINGS) == {"diagonal", "eigen", "none"}
+def test_every_rule_has_a_default_step():
     assert set(RULES) == set(DEFAULT_INITIAL_STEP)
+    assert all(DEFAULT_INITIAL_STEP[r] > 0 for r in RULES)
 
 
 @pytest.mark.parametrize(
@@ -642,21 +646,19 @@ def test_armijo_parameters_validated(kwargs):
 def test_fixed_step_leaving_stabilizing_set_stops_cleanly(name, rule, step_size):
     lqr, K_star = _system(name)
     (K0,) = _starts(lqr, K_star, 1, 0.3, seed=14)
-    h = run(lqr, K0, rule, step="fixed", step_size=step_size, K_star=K_star, max_iter=10**6)
+    h = run(lqr, K0, rule, line_search="fixed", step_size=step_size, K_star=K_star, max_iter=10**6)
     assert not h.converged
     assert "stabilizing" in h.reason
     assert h.iterations < 50
     assert np.all(np.isfinite(h.cost)) and np.all(np.isfinite(h.error))
     assert all(lqr.is_stabilizing(K) for K in h.gains)
     # the rejected update really leaves the set
-    D, _ = direction(lqr.at(h.K), rule)
+    D = direction(lqr.at(h.K), rule)
     assert not lqr.is_stabilizing(h.K + step_size * D)
     assert math.isnan(h.step[-1])
 
 
 def test_damped_solve_rejects_unknown_damping_and_makes_descent():
-    from lqrlib.optimizers import damped_solve
-
     H = torch.tensor([[2.0, 0.0], [0.0, -1.0]], dtype=torch.float64)
     g = torch.tensor([1.0, 1.0], dtype=torch.float64)
     with pytest.raises(ValueError, match="damping must be one of"):

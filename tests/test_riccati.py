@@ -13,7 +13,7 @@ import scipy.linalg
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import LQR, METHODS
+from lqrlib import BACKENDS, LQR
 from lqrlib.riccati import is_stabilizable, riccati_gain, riccati_residual, riccati_solution, value_iteration
 
 CASES = list(itertools.product([1, 3, 6], [1, 2, 3], [0.5, 0.9, 0.99], [0.9, 1.3]))
@@ -55,7 +55,7 @@ def test_riccati_residual_and_value_iteration(n, m, gamma, rho):
     assert riccati_residual(lqr, Pstar) < 1e-12
     assert riccati_residual(lqr, lqr.Q) > 1e-3  # the check can fail
     torch.testing.assert_close(riccati_gain(lqr, Pstar), Kstar, rtol=0, atol=0)
-    Kvi = lqr.optimal_gain(method="value_iteration")
+    Kvi = lqr.optimal_gain(solver="value_iteration")
     assert rel_err(Kvi, Kstar) < 1e-10
     Pvi, (iters, change) = value_iteration(lqr, return_info=True)
     assert rel_err(Pvi, Pstar) < 1e-10
@@ -65,17 +65,17 @@ def test_riccati_residual_and_value_iteration(n, m, gamma, rho):
 @pytest.mark.parametrize("n, m, gamma, rho", CASES, ids=IDS)
 def test_optimality_conditions_at_kstar(n, m, gamma, rho):
     lqr, Kstar, Pstar = system(n, m, gamma, rho)
-    assert lqr.is_stabilizing(Kstar) and lqr.spectral_radius(Kstar) < 1
+    assert lqr.is_stabilizing(Kstar) and lqr.discounted_radius(Kstar) < 1
     # P(K*) from Eq 8 is the Riccati solution
     assert rel_err(lqr.value_matrix(Kstar), Pstar) < 1e-10
     K = make_stabilizing_gain(lqr, seed=n + m)
     g_far = float(lqr.grad(K).norm())
-    for method in METHODS:
-        assert float(lqr.grad(Kstar, method).norm()) <= 1e-10 * g_far
-        assert float(lqr.residual(Kstar, method).norm()) <= 1e-10 * float(lqr.residual(K, method).norm())
-        H = lqr.hessian(Kstar, method)
-        assert float(lqr.transition_term(Kstar, method).norm()) < 1e-10 * float(H.norm())
-        assert rel_err(lqr.gauss_newton(Kstar, method), H) < 1e-10
+    for backend in BACKENDS:
+        assert float(lqr.grad(Kstar, backend).norm()) <= 1e-10 * g_far
+        assert float(lqr.residual(Kstar, backend).norm()) <= 1e-10 * float(lqr.residual(K, backend).norm())
+        H = lqr.hessian(Kstar, backend)
+        assert float(lqr.transition_term(Kstar, backend).norm()) < 1e-10 * float(H.norm())
+        assert rel_err(lqr.gauss_newton(Kstar, backend), H) < 1e-10
         assert float(torch.linalg.eigvalsh(H).min()) > 0  # a strict local minimum
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import experiments, optimizers, systems
+from lqrlib import harness, optimizers, systems
 
 FULL = os.environ.get("LQR_ROBUST_FULL") == "1"
 PERTURBATIONS = (1, 2, 3) if FULL else (1,)
@@ -51,9 +51,9 @@ LISTING = {"gradient": 66.6, "natural": 17.4, "gauss_newton": 2.4, "newton": 3.0
 def test_pendulum_claims(threads, seed):
     lqr = systems.pendulum()
     K_star = lqr.optimal_gain()
-    starts = _perturbed(experiments.draw_starts(lqr, K_star, 5, 0.5, 3), seed)
+    starts = _perturbed(harness.draw_starts(lqr, K_star, 5, 0.5, 3), seed)
     # the reconstruction's protocol: tol 1e-6, at most 3000 iterations
-    comp = experiments.compare_rules(lqr, starts, tuple(LISTING), K_star, tol=1e-6, max_iter=3000)
+    comp = harness.compare_rules(lqr, starts, tuple(LISTING), K_star, tol=1e-6, max_iter=3000)
     for rule, hs in comp.histories.items():
         assert all(h.converged for h in hs), rule
         mean = statistics.fmean(h.iterations for h in hs)
@@ -75,8 +75,8 @@ def test_pendulum_claims(threads, seed):
 def test_random_8x3_claims(threads, seed):
     lqr = systems.random_system(8, 3, 11)
     K_star = lqr.optimal_gain()
-    starts = _perturbed(experiments.draw_starts(lqr, K_star, 10, 0.12, 5), seed)
-    comp = experiments.compare_rules(lqr, starts, ("gauss_newton", "newton"), K_star, tol=1e-8, max_iter=200)
+    starts = _perturbed(harness.draw_starts(lqr, K_star, 10, 0.12, 5), seed)
+    comp = harness.compare_rules(lqr, starts, ("gauss_newton", "newton"), K_star, tol=1e-8, max_iter=200)
     reported = {"gauss_newton": 5.1, "newton": 9.8}
     for rule, hs in comp.histories.items():
         assert all(h.converged for h in hs), rule
@@ -110,15 +110,15 @@ def test_scalar_hessian_never_negative(threads):
 
 def _building_starts(lqr, count, seed):
     K_star = lqr.optimal_gain()
-    return K_star, _perturbed(experiments.draw_starts(lqr, K_star, count, 0.5, 0), seed)
+    return K_star, _perturbed(harness.draw_starts(lqr, K_star, count, 0.5, 0), seed)
 
 
 @pytest.mark.parametrize("seed", PERTURBATIONS)
 def test_slicot_building_claims(threads, seed):
     lqr = systems.building("slicot")
     K_star, starts = _building_starts(lqr, 10 if FULL else 4, seed)
-    comp = experiments.compare_rules(
-        lqr, starts, ("natural", "gauss_newton", "newton"), K_star, tol=None, max_iter=30, step="fixed",
+    comp = harness.compare_rules(
+        lqr, starts, ("natural", "gauss_newton", "newton"), K_star, tol=None, max_iter=30, line_search="fixed",
         step_sizes={"natural": 0.1 / float(torch.linalg.matrix_norm(lqr.at(K_star).G, 2)),
                     "gauss_newton": 0.5, "newton": 1.0},
     )
@@ -140,5 +140,5 @@ def test_shear_building_unit_newton_leaves_the_set(threads, seed):
     lqr = systems.shear_building()
     K_star, starts = _building_starts(lqr, 10 if FULL else 4, seed)
     for K0 in starts:
-        h = optimizers.run(lqr, K0, "newton", step="fixed", step_size=1.0, K_star=K_star, tol=None, max_iter=30)
+        h = optimizers.run(lqr, K0, "newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=None, max_iter=30)
         assert "stabilizing" in h.reason, h

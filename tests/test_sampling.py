@@ -51,7 +51,7 @@ def test_double_integrator_is_well_posed(di):
     assert torch.equal(di.B, torch.tensor([[0.0], [1.0]], dtype=torch.float64))
     assert di.gamma == 0.9
     K0 = torch.zeros(1, 2, dtype=torch.float64)
-    assert di.spectral_radius(K0) == pytest.approx(math.sqrt(0.9))
+    assert di.discounted_radius(K0) == pytest.approx(math.sqrt(0.9))
     K = di.optimal_gain()
     assert di.is_stabilizing(K)
     assert float(torch.linalg.norm(di.grad(K))) < 1e-10 * float(torch.linalg.norm(di.grad(K0)))
@@ -176,7 +176,8 @@ def test_lstdq_is_exact_without_noise(system, di, random_lqr, stabilizing_gain):
     assert rel(q.P, pt.P) < 1e-8
     assert abs(float(q.q0)) < 1e-8 * float(torch.linalg.norm(pt.P))
     torch.testing.assert_close(S.gauss_newton_direction(q), torch.linalg.solve(pt.G, pt.E), rtol=1e-7, atol=0)
-    torch.testing.assert_close(S.natural_direction(q), lqr.natural_direction(K), rtol=1e-7, atol=1e-9)
+    # lqrlib.sampling still returns +2E (subtracted); issue 17 moves it to the added convention
+    torch.testing.assert_close(S.natural_direction(q), -lqr.natural_direction(K), rtol=1e-7, atol=1e-9)
 
 
 def test_lstdq_off_policy_target_gain(di, K_di):

@@ -191,19 +191,19 @@ def test_non_numeric_and_complex_inputs():
 def unstable_gain(lqr):
     """K with rho(sqrt(gamma)(A - B K)) well above 1."""
     K = -10 * np.linalg.pinv(lqr.B.numpy())
-    assert lqr.spectral_radius(K) > 1
+    assert lqr.discounted_radius(K) > 1
     return K
 
 
-@pytest.mark.parametrize("method", ["structured", "kronecker"])
+@pytest.mark.parametrize("backend", ["structured", "kronecker"])
 @pytest.mark.parametrize(
     "fn", ["cost", "grad", "gauss_newton", "transition_term", "hessian", "hvp", "value_matrix",
            "state_covariance", "residual", "natural_direction", "at"]
 )
-def test_not_gamma_stabilizing(fn, method):
+def test_not_gamma_stabilizing(fn, backend):
     lqr = build()
     K = unstable_gain(lqr)
-    args = (K, np.ones((M, N)), method) if fn == "hvp" else (K, method)
+    args = (K, np.ones((M, N)), backend) if fn == "hvp" else (K, backend)
     with pytest.raises(NotStabilizingError, match=r"K is not gamma-stabilizing: rho\(sqrt\(gamma\) \(A - B K\)\) = .*expected < 1"):
         getattr(lqr, fn)(*args)
     assert lqr.is_stabilizing(K) is False
@@ -213,7 +213,7 @@ def test_boundary_gain_raises_instead_of_nan():
     """A gain exactly on the stability boundary: rho(sqrt(gamma) Acl) = 1."""
     lqr = LQR([[3.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], 0.25)
     K_edge = np.array([[1.0]])  # Acl = 2, sqrt(gamma) Acl = 1 exactly
-    assert lqr.spectral_radius(K_edge) == 1.0
+    assert lqr.discounted_radius(K_edge) == 1.0
     for fn in (lqr.cost, lqr.grad, lqr.hessian):
         with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
             fn(K_edge)
@@ -229,7 +229,7 @@ def test_no_stabilizing_gain():
     with pytest.raises(NoStabilizingGainError, match=pattern):
         lqr.optimal_gain()
     with pytest.raises(NoStabilizingGainError, match=pattern):
-        lqr.optimal_gain(method="value_iteration")
+        lqr.optimal_gain(solver="value_iteration")
     with pytest.raises(NoStabilizingGainError, match=pattern):
         optimal_gain(lqr)
     # and no gain of a grid is gamma-stabilizing, as the error claims
@@ -248,30 +248,30 @@ def test_value_iteration_arguments():
         value_iteration(lqr, max_iter=2)
 
 
-# -- methods and sizes --------------------------------------------------------------------
+# -- backends, solvers and sizes ----------------------------------------------------------
 
 
-def test_unknown_method():
-    pattern = r"method must be one of \('structured', 'kronecker'\), got 'dense'"
+def test_unknown_backend_and_solver():
+    pattern = r"backend must be one of \('structured', 'kronecker'\), got 'dense'"
     with pytest.raises(LQRInputError, match=pattern):
-        build(method="dense")
+        build(backend="dense")
     lqr = build()
     for fn in (lqr.cost, lqr.grad, lqr.hessian, lqr.at):
         with pytest.raises(LQRInputError, match=pattern):
-            fn(np.zeros((M, N)), method="dense")
-    with pytest.raises(LQRInputError, match=r"method must be 'riccati' or 'value_iteration', got 'newton'"):
-        lqr.optimal_gain(method="newton")
+            fn(np.zeros((M, N)), backend="dense")
+    with pytest.raises(LQRInputError, match=r"solver must be 'riccati' or 'value_iteration', got 'newton'"):
+        lqr.optimal_gain(solver="newton")
 
 
 def test_kronecker_refuses_huge_n(monkeypatch):
-    lqr = build(method="kronecker")
+    lqr = build(backend="kronecker")
     K = np.zeros((M, N))
     # n = 3: T is 9 x 9 float64 = 648 bytes
     monkeypatch.setattr(kronecker, "MAX_BYTES", 600)
     for fn in (lqr.cost, lqr.value_matrix, lqr.state_covariance, lqr.hessian, lqr.transition_term):
-        with pytest.raises(LQRInputError, match=r"method='kronecker' would form a 9 x 9 matrix.*for n = 3; expected at most"):
+        with pytest.raises(LQRInputError, match=r"backend='kronecker' would form a 9 x 9 matrix.*for n = 3; expected at most"):
             fn(K)
     # the structured path is unaffected
-    assert math.isfinite(float(lqr.cost(K, method="structured")))
+    assert math.isfinite(float(lqr.cost(K, backend="structured")))
     monkeypatch.setattr(kronecker, "MAX_BYTES", 648)
     assert math.isfinite(float(lqr.cost(K)))

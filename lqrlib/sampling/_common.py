@@ -58,7 +58,7 @@ def check_gain(lqr, K, name="K"):
     else:
         Ks = lqr.as_gain(K, name)[None]
     for k in Ks:
-        rho = lqr.spectral_radius(k)
+        rho = lqr.discounted_radius(k)
         if not rho < 1:
             raise NotStabilizingError(
                 f"{name} is not gamma-stabilizing: rho(sqrt(gamma) (A - B K)) = {rho:.6g}, expected < 1"

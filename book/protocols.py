@@ -1,63 +1,61 @@
-"""The book's experiment protocols as plain functions returning data.
+"""The book's experiment protocols, with their fixed seeds and sizes, as plain functions returning data.
 
-Seeds and sizes are arguments; chapters call these and plot or tabulate the
-results, they do not re-implement them. The defaults are the protocols of
-the paper and of its published reconstruction (``paper-notes``), stated in
-each docstring.
+Not part of lqrlib: the chapters (``import protocols``, their working
+directory being ``book/``), the tests and ``bench/`` call these and plot or
+tabulate the results. Each is named after what it does; the defaults are
+the protocols of the paper and of the published reconstruction (defined in
+the book's introduction), stated in each docstring. The reusable pieces
+(starts, rule comparisons, timers) are in :mod:`lqrlib.harness`.
 """
 
 from __future__ import annotations
 
 import math
-import statistics
-import time
-from dataclasses import dataclass, field
+import subprocess
+import sys
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
-from . import systems
-from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
-from .linalg import unvec, vec
-from .lqr import PolicyPoint
-from .optimizers import run
-from .riccati import riccati_gain, riccati_solution
+from lqrlib import BACKENDS, PolicyPoint, systems
+from lqrlib._validation import check_positive_float, check_positive_int
+from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
+from lqrlib.harness import (
+    compare_rules,
+    draw_starts,
+    fit_exponent,
+    median_time,
+    relative_error,
+    stabilizing_draws,
+)
+from lqrlib.linalg import unvec, vec
+from lqrlib.optimizers import direction, run
+from lqrlib.riccati import riccati_gain, riccati_map_iterates, riccati_solution
 
 __all__ = [
-    "AutogradCheck",
-    "Comparison",
-    "HessianTiming",
-    "autograd_check",
-    "draw_starts",
-    "compare_rules",
-    "pendulum_check",
+    "ClosedFormsVsAutograd",
+    "closed_forms_vs_autograd",
+    "pendulum_four_rules",
     "random_gn_vs_newton",
-    "hessian_timing",
-    "fit_exponent",
+    "HessianTiming",
+    "hessian_assembly_timing",
+    "ValueIterationVsScipy",
+    "value_iteration_vs_scipy",
     "building_comparison",
     "SpreadSweep",
     "newton_spread_sweep",
     "reference_solvers",
-    "ReferenceGains",
-    "reference_gains",
     "hessian_peak_memory",
     "iteration_cost",
 ]
 
 
-def _rel(a, b):
-    return float(torch.linalg.norm(a - b) / torch.linalg.norm(b))
-
-
-# -- check 1: closed forms against autograd ----------------------------------
-
-
 @dataclass
-class AutogradCheck:
-    """Relative errors of the closed forms against torch autograd (per method).
+class ClosedFormsVsAutograd:
+    """Relative errors of the closed forms against torch autograd (per backend).
 
-    ``grad``, ``hessian``, ``gauss_newton_alone`` map a method name to
+    ``grad``, ``hessian``, ``gauss_newton_alone`` map a backend name to
     ``|closed form - autograd| / |autograd|``; the last one compares the
     Gauss-Newton matrix alone with the autograd Hessian (large away from the
     optimum). ``lambda_share_opt`` is ``gamma |Lambda| / |Hessian|`` at K* and
@@ -72,8 +70,9 @@ class AutogradCheck:
     grad_norm_opt: float
 
 
-def autograd_check(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
-    """Check 1 of the reconstruction: closed forms versus autograd.
+
+def closed_forms_vs_autograd(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
+    """The closed forms (both backends) versus torch autograd at one random gain.
 
     ``random_system(3, 2, seed 1)``; ``K = 0.3 randn(2, 3)`` from a generator
     seeded with 0 (the same stream as the global generator after
@@ -89,132 +88,20 @@ def autograd_check(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
     g_ad = torch.autograd.functional.jacobian(cost, theta)
     H_ad = torch.autograd.functional.hessian(cost, theta)
     grad, hess, gn = {}, {}, {}
-    for method in ("structured", "kronecker"):
-        pt = PolicyPoint(lqr, K, method)
-        grad[method] = _rel(pt.grad, g_ad)
-        hess[method] = _rel(pt.hessian, H_ad)
-        gn[method] = _rel(pt.gauss_newton, H_ad)
+    for backend in BACKENDS:
+        pt = PolicyPoint(lqr, K, backend)
+        grad[backend] = relative_error(pt.grad, g_ad)
+        hess[backend] = relative_error(pt.hessian, H_ad)
+        gn[backend] = relative_error(pt.gauss_newton, H_ad)
     opt = lqr.at(lqr.optimal_gain())
     share = lqr.gamma * float(torch.linalg.norm(opt.transition_term) / torch.linalg.norm(opt.hessian))
-    return AutogradCheck(K, grad, hess, gn, share, float(opt.grad.norm()))
+    return ClosedFormsVsAutograd(K, grad, hess, gn, share, float(opt.grad.norm()))
 
 
-# -- starts and rule comparisons ---------------------------------------------
 
-
-def draw_starts(lqr, K_star, count, scale, seed, max_draws=500):
-    """Starting gains ``K* + scale * randn(m, n)``, redrawn until gamma-stabilizing.
-
-    Draws come from ``torch.Generator().manual_seed(seed)`` in sequence.
-
-    Raises
-    ------
-    LQRInputError
-        If fewer than ``count`` stabilizing gains appear in ``max_draws`` draws.
-    """
-    count = check_positive_int(count, "count")
-    scale = check_positive_float(scale, "scale")
-    max_draws = check_positive_int(max_draws, "max_draws")
-    starts = _stabilizing_draws(lqr, K_star, count, scale, seed, max_draws)
-    if len(starts) == count:
-        return starts
-    raise LQRInputError(
-        f"only {len(starts)} of {count} starts were gamma-stabilizing in max_draws = {max_draws} draws"
-    )
-
-
-@dataclass
-class Comparison:
-    """Histories of several rules from the same starts.
-
-    ``histories[rule]`` is a list of :class:`lqrlib.optimizers.History`, one per start.
-    """
-
-    lqr: object
-    K_star: torch.Tensor
-    starts: list
-    histories: dict
-    settings: dict = field(default_factory=dict)
-
-    def summary(self, tol=None):
-        """One row per rule: mean iterations, seconds, final error, converged count.
-
-        With ``tol``, also the mean number of iterations and seconds until
-        ``|K - K*|_F < tol`` first holds (NaN when a run never got there).
-        """
-        rows = []
-        for rule, hs in self.histories.items():
-            row = {
-                "rule": rule,
-                "iterations": statistics.fmean(h.iterations for h in hs),
-                "seconds": statistics.fmean(h.time[-1] for h in hs),
-                "seconds_per_iteration": statistics.fmean(
-                    h.time[-1] / max(h.iterations, 1) for h in hs
-                ),
-                "final_error": statistics.fmean(h.error[-1] for h in hs),
-                "converged": sum(h.converged for h in hs),
-                "runs": len(hs),
-            }
-            if tol is not None:
-                hits = [np.flatnonzero(h.error < tol) for h in hs]
-                row["iterations_to_tol"] = statistics.fmean(
-                    float(i[0]) if i.size else math.nan for i in hits
-                )
-                row["seconds_to_tol"] = statistics.fmean(
-                    float(h.time[i[0]]) if i.size else math.nan for h, i in zip(hs, hits)
-                )
-            rows.append(row)
-        return rows
-
-    def seconds_per_update(self, rule):
-        """Mean seconds per update of ``rule``, counting only the updates that changed K.
-
-        Once an iterate stops changing in floating point (a converged
-        Newton run, say), the next evaluation is a cache hit and costs almost
-        nothing; counting those updates would make a rule look cheaper than
-        it is. Runs with no such update are left out (NaN if none is left).
-        """
-        per = []
-        for h in self.histories[rule]:
-            moved = [k for k in range(h.iterations) if not torch.equal(h.gains[k], h.gains[k + 1])]
-            if moved:
-                k = moved[-1] + 1
-                per.append(float(h.time[k]) / k)
-        return statistics.fmean(per) if per else math.nan
-
-    def errors(self, rule, length=None):
-        """``|K - K*|_F`` of every run of ``rule`` as an array (runs x iterates),
-        padded with the last value to ``length`` iterates."""
-        hs = self.histories[rule]
-        length = length or max(len(h.error) for h in hs)
-        return np.array([np.pad(h.error[:length], (0, max(0, length - len(h.error))), mode="edge") for h in hs])
-
-
-def compare_rules(lqr, starts, rules, K_star=None, tol=1e-8, max_iter=100, step="armijo",
-                  step_sizes=None, damping="diagonal", diagnostics=False):
-    """Run each rule from each start (see :func:`lqrlib.optimizers.run`).
-
-    ``step_sizes`` maps a rule to its step (fixed) or initial step (Armijo);
-    ``max_iter`` may be an int or a dict per rule.
-    """
-    K_star = lqr.optimal_gain() if K_star is None else K_star
-    step_sizes = step_sizes or {}
-    histories = {}
-    for rule in rules:
-        cap = max_iter[rule] if isinstance(max_iter, dict) else max_iter
-        histories[rule] = [
-            run(lqr, K0, rule, step=step, step_size=step_sizes.get(rule), K_star=K_star, tol=tol,
-                max_iter=cap, damping=damping, diagnostics=diagnostics)
-            for K0 in starts
-        ]
-    settings = dict(rules=tuple(rules), tol=tol, max_iter=max_iter, step=step,
-                    step_sizes=dict(step_sizes), damping=damping)
-    return Comparison(lqr, K_star, starts, histories, settings)
-
-
-def pendulum_check(starts=5, seed=3, scale=0.5, tol=1e-6, max_iter=3000,
-                   rules=("gradient", "natural", "gauss_newton", "newton"), diagnostics=False):
-    """Check 2: the pendulum, 5 starts ``K* + 0.5 randn(1, 2)`` (generator seed 3,
+def pendulum_four_rules(starts=5, seed=3, scale=0.5, tol=1e-6, max_iter=3000,
+                        rules=("gradient", "natural", "gauss_newton", "newton"), diagnostics=False):
+    """The four rules on the pendulum, 5 starts ``K* + 0.5 randn(1, 2)`` (generator seed 3,
     redrawn until stabilizing), Armijo line search, tol 1e-6, at most 3000
     iterations, all four rules."""
     lqr = systems.pendulum()
@@ -223,9 +110,10 @@ def pendulum_check(starts=5, seed=3, scale=0.5, tol=1e-6, max_iter=3000,
     return compare_rules(lqr, K0s, rules, K_star, tol=tol, max_iter=max_iter, diagnostics=diagnostics)
 
 
+
 def random_gn_vs_newton(n=8, m=3, seed=11, starts=10, start_seed=5, scale=0.12, tol=1e-8,
                         max_iter=200, max_draws=500):
-    """Check 3: ``random_system(8, 3, seed 11)``, 10 starts ``K* + 0.12 randn(3, 8)``
+    """Gauss-Newton against Newton on ``random_system(8, 3, seed 11)``, 10 starts ``K* + 0.12 randn(3, 8)``
     (generator seed 5, up to 500 redraws), tol 1e-8, at most 200 iterations,
     Gauss-Newton and Newton with Armijo. ``settings["lambda_share_at_starts"]``
     holds ``gamma |Lambda| / |Hessian|`` at each start."""
@@ -241,24 +129,14 @@ def random_gn_vs_newton(n=8, m=3, seed=11, starts=10, start_seed=5, scale=0.12, 
     return comp
 
 
-# -- check 4: cost of one exact Hessian ------------------------------------
-
-
-def fit_exponent(sizes, seconds):
-    """Least-squares slope of ``log(seconds)`` against ``log(sizes)``."""
-    x, y = np.log(np.asarray(sizes, float)), np.log(np.asarray(seconds, float))
-    if x.size < 2:
-        raise LQRInputError(f"fit_exponent needs at least 2 sizes, got {x.size}")
-    return float(np.polyfit(x, y, 1)[0])
-
 
 @dataclass
 class HessianTiming:
-    """Median seconds of one exact-Hessian assembly per size and method.
+    """Median seconds of one exact-Hessian assembly per size and backend.
 
-    ``seconds[method][i]`` belongs to ``sizes[i]`` (NaN where not measured:
+    ``seconds[backend][i]`` belongs to ``sizes[i]`` (NaN where not measured:
     Kronecker beyond its memory bound, or no gain available); ``notes[n]``
-    says why a size was skipped; ``peak_bytes[method][i]`` is the memory the
+    says why a size was skipped.
     literal form needs for its n^2 x n^2 matrix.
     """
 
@@ -269,21 +147,13 @@ class HessianTiming:
     notes: dict
     repeats: int
 
-    def exponent(self, method, last=None):
+    def exponent(self, backend, last=None):
         """Fitted growth exponent over measured sizes (the last ``last`` of them)."""
-        pairs = [(n, t) for n, t in zip(self.sizes, self.seconds[method]) if math.isfinite(t)]
+        pairs = [(n, t) for n, t in zip(self.sizes, self.seconds[backend]) if math.isfinite(t)]
         if last:
             pairs = pairs[-last:]
         return fit_exponent(*zip(*pairs))
 
-
-def _median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
 
 
 def _timing_gain(lqr):
@@ -302,9 +172,10 @@ def _timing_gain(lqr):
     return None, note + "; scipy's DARE gain is not gamma-stabilizing, so nothing can be timed"
 
 
-def hessian_timing(sizes=(8, 16, 24, 32, 48), m=1, methods=("kronecker", "structured"),
-                   family="reconstruction", repeats=3, kronecker_max_n=64):
-    """Check 4: time one exact-Hessian assembly (P, Sigma and the Hessian, from scratch) at K*.
+
+def hessian_assembly_timing(sizes=(8, 16, 24, 32, 48), m=1, backends=("kronecker", "structured"),
+                            family="reconstruction", repeats=3, kronecker_max_n=64):
+    """Time one exact-Hessian assembly (P, Sigma and the Hessian, from scratch) at K*.
 
     ``family="reconstruction"`` uses ``random_system(n, m, seed n)`` as the
     reconstruction did; its K* is not computable in float64 for the larger
@@ -316,7 +187,7 @@ def hessian_timing(sizes=(8, 16, 24, 32, 48), m=1, methods=("kronecker", "struct
     if family not in ("reconstruction", "stable"):
         raise LQRInputError(f"family must be 'reconstruction' or 'stable', got {family!r}")
     make = systems.random_system if family == "reconstruction" else systems.stable_random_system
-    seconds = {meth: [] for meth in methods}
+    seconds = {b: [] for b in backends}
     notes = {}
     for n in sizes:
         lqr = make(n, m, n)
@@ -324,21 +195,20 @@ def hessian_timing(sizes=(8, 16, 24, 32, 48), m=1, methods=("kronecker", "struct
         if note:
             notes[n] = note
         if K is None:
-            for meth in methods:
-                seconds[meth].append(math.nan)
+            for b in backends:
+                seconds[b].append(math.nan)
             continue
-        for meth in methods:
-            if meth == "kronecker" and n > kronecker_max_n:
-                seconds[meth].append(math.nan)
+        for b in backends:
+            if b == "kronecker" and n > kronecker_max_n:
+                seconds[b].append(math.nan)
                 continue
-            fn = lambda: PolicyPoint(lqr, K, meth).hessian
-            fn()
-            seconds[meth].append(_median_time(fn, repeats))
+            seconds[b].append(median_time(lambda lqr=lqr, K=K, b=b: PolicyPoint(lqr, K, b).hessian, repeats, warmup=1)[0])
     return HessianTiming(list(sizes), m, family, seconds, notes, repeats)
 
 
+
 @dataclass
-class ReferenceGains:
+class ValueIterationVsScipy:
     """The two references for K* on the reconstruction's ``random_system(n, m, seed n)``.
 
     Per size ``n`` (lists in the order of ``sizes``):
@@ -367,38 +237,29 @@ class ReferenceGains:
     scipy_rho: list
     gain_gap: list
     optimal_gain_error: list
+    rtol: float = 1e-14
 
     def vi_stopped(self, i):
-        """Whether value iteration met its stopping test at size index ``i``."""
-        return self.vi_finite[i] and self.vi_change[i] <= 1e-14
+        """Whether value iteration met its stopping test (relative change <= ``rtol``) at size index ``i``."""
+        return self.vi_finite[i] and self.vi_change[i] <= self.rtol
 
 
-def reference_gains(sizes=(8, 16, 24, 32, 48), m=1, rtol=1e-14, max_iter=5000):
+
+def value_iteration_vs_scipy(sizes=(8, 16, 24, 32, 48), m=1, rtol=1e-14, max_iter=5000):
     """Value iteration as the reconstruction lists it, and scipy, on ``random_system(n, m, seed n)``.
 
     Value iteration starts from ``P = Q`` and applies the discounted Riccati
     map ``P <- Q + gamma A' P (A - B K(P))``, ``K(P) = gamma (R + gamma B'PB)^{-1}
     B'PA``, until the relative change is at most ``rtol`` or ``max_iter``
     iterations have run, and returns its last iterate whatever happened (as
-    the reconstruction's listing does). See :class:`ReferenceGains`.
+    the reconstruction's listing does). See :class:`ValueIterationVsScipy`.
     """
     rtol = check_positive_float(rtol, "rtol")
     max_iter = check_positive_int(max_iter, "max_iter")
-    out = ReferenceGains(list(sizes), [], [], [], [], [], [], [])
+    out = ValueIterationVsScipy(list(sizes), [], [], [], [], [], [], [], rtol)
     for n in sizes:
         lqr = systems.random_system(n, m, n)
-        g, A, B, Q = lqr.gamma, lqr.A, lqr.B, lqr.Q
-        P, change, finite, it = Q.clone(), math.inf, True, 0
-        for it in range(1, max_iter + 1):
-            P_new = Q + g * A.mT @ P @ (A - B @ riccati_gain(lqr, P))
-            P_new = (P_new + P_new.mT) / 2
-            step_change = float(torch.linalg.matrix_norm(P_new - P) / torch.linalg.matrix_norm(P_new))
-            if not (bool(torch.isfinite(P_new).all()) and math.isfinite(step_change)):
-                finite = False  # diverged: keep the last finite iterate and its change
-                break
-            P, change = P_new, step_change
-            if change <= rtol:
-                break
+        P, it, change, finite = riccati_map_iterates(lqr, rtol, max_iter)
         K_vi = riccati_gain(lqr, P)
         K_sp = riccati_gain(lqr, riccati_solution(lqr))
         try:
@@ -409,14 +270,12 @@ def reference_gains(sizes=(8, 16, 24, 32, 48), m=1, rtol=1e-14, max_iter=5000):
         out.vi_iterations.append(it)
         out.vi_change.append(change)
         out.vi_finite.append(finite)
-        out.vi_rho.append(lqr.spectral_radius(K_vi))
-        out.scipy_rho.append(lqr.spectral_radius(K_sp))
+        out.vi_rho.append(lqr.discounted_radius(K_vi))
+        out.scipy_rho.append(lqr.discounted_radius(K_sp))
         out.gain_gap.append(float(torch.linalg.matrix_norm(K_vi - K_sp) / torch.linalg.matrix_norm(K_sp)))
         out.optimal_gain_error.append(err)
     return out
 
-
-# -- the building -------------------------------------------------------------
 
 
 def building_comparison(lqr=None, rules=("gradient", "natural", "gauss_newton", "newton"),
@@ -451,9 +310,10 @@ def building_comparison(lqr=None, rules=("gradient", "natural", "gauss_newton", 
         }
     steps.update(step_sizes or {})
     comp = compare_rules(lqr, K0s, rules, K_star, tol=tol, max_iter=iterations,
-                         step="fixed" if protocol == "fixed" else "armijo", step_sizes=steps)
+                         line_search="fixed" if protocol == "fixed" else "armijo", step_sizes=steps)
     comp.settings["protocol"] = protocol
     return comp
+
 
 
 @dataclass
@@ -553,19 +413,6 @@ class SpreadSweep:
                                                      eig, ratio, curv)]
 
 
-def _stabilizing_draws(lqr, K_star, count, scale, seed, max_draws):
-    """Up to ``count`` gamma-stabilizing draws ``K* + scale randn`` from ``seed`` (fewer if
-    ``max_draws`` runs out)."""
-    gen = torch.Generator().manual_seed(seed)
-    out = []
-    for _ in range(max_draws):
-        K0 = K_star + scale * torch.randn(lqr.m, lqr.n, generator=gen, dtype=lqr.dtype)
-        if lqr.is_stabilizing(K0):
-            out.append(K0)
-            if len(out) == count:
-                break
-    return out
-
 
 def newton_spread_sweep(lqr, spreads=(0.02, 0.05, 0.1, 0.2, 0.5, 1.0), relative=False, starts=10,
                         seed=0, iterations=30, tol=1e-10, damping="diagonal", max_draws=500):
@@ -604,8 +451,6 @@ def newton_spread_sweep(lqr, spreads=(0.02, 0.05, 0.1, 0.2, 0.5, 1.0), relative=
     LQRInputError
         For a non-positive or non-finite spread, or bad counts.
     """
-    from .optimizers import direction
-
     spreads = np.asarray([check_positive_float(s, "spreads") for s in spreads], dtype=float)
     if spreads.size == 0:
         raise LQRInputError("spreads must hold at least one positive value, got none")
@@ -625,25 +470,26 @@ def newton_spread_sweep(lqr, spreads=(0.02, 0.05, 0.1, 0.2, 0.5, 1.0), relative=
     all_starts = []
     eig_star = float(torch.linalg.eigvalsh(lqr.at(K_star).hessian)[0])
     for i, scale in enumerate(scales):
-        K0s = _stabilizing_draws(lqr, K_star, starts, float(scale), seed, max_draws)
+        K0s = stabilizing_draws(lqr, K_star, starts, float(scale), seed, max_draws)
         found[i] = len(K0s)
         all_starts.append(K0s)
         for j, K0 in enumerate(K0s):
             pt = lqr.at(K0)
             d0 = float(torch.linalg.matrix_norm(K0 - K_star))
-            D, _ = direction(pt, "newton", damping)
+            D = direction(pt, "newton", damping)
             dist[i, j] = d0
             eig[i, j] = float(torch.linalg.eigvalsh(pt.hessian)[0])
             resid = pt.grad - pt.hessian @ vec(K0 - K_star)
             curv[i, j] = float(torch.linalg.vector_norm(resid)) / (abs(eig[i, j]) * d0)
             ratio[i, j] = float(torch.linalg.matrix_norm(D)) / d0
             first[i, j] = not lqr.is_stabilizing(K0 + D)
-            h = run(lqr, K0, "newton", step="fixed", step_size=1.0, K_star=K_star, tol=tol,
+            h = run(lqr, K0, "newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=tol,
                     max_iter=iterations, damping=damping)
             left[i, j] = h.reason.startswith("fixed step left")
             ferr[i, j] = h.error[-1]
     return SpreadSweep(spreads, bool(relative), scales, k_norm, found, dist, eig, ratio, first, left, ferr,
                        curv, eig_star, all_starts)
+
 
 
 def reference_solvers(lqr, tol=1e-8, repeats=5):
@@ -654,46 +500,35 @@ def reference_solvers(lqr, tol=1e-8, repeats=5):
     iterations and seconds of Hewer's iteration to ``|K - K*|_F < tol``.
     """
     K_star = lqr.optimal_gain()
-    out = {"riccati_seconds": _median_time(lqr.optimal_gain, repeats)}
+    out = {"riccati_seconds": median_time(lqr.optimal_gain, repeats)[0]}
     K0 = torch.zeros(lqr.m, lqr.n, dtype=lqr.dtype, device=lqr.device)
     if lqr.is_stabilizing(K0):
-        h = run(lqr, K0, "hewer", K_star=K_star, tol=tol, max_iter=200)
+        # Hewer's policy iteration is unit-step Gauss-Newton
+        h = run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=tol, max_iter=200)
         out.update(hewer_iterations=h.iterations, hewer_seconds=float(h.time[-1]), hewer_converged=h.converged)
     return out
 
 
-# -- scaling: memory and per-iteration cost ----------------------------------
 
 _MEMORY_CHILD = r"""
 import sys, torch
-from lqrlib import systems
-from lqrlib.lqr import PolicyPoint
-n, m, method, seed = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
+from lqrlib import PolicyPoint, systems
+from lqrlib.harness import peak_memory_of
+n, m, backend, seed = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 lqr = systems.stable_random_system(n, m, seed)
 K = torch.zeros(m, n, dtype=torch.float64)
-def status(field):
-    for line in open("/proc/self/status"):
-        if line.startswith(field):
-            return int(line.split()[1]) * 1024
-before = status("VmRSS:")
-open("/proc/self/clear_refs", "w").write("5")  # reset the peak (VmHWM) to the current RSS
-PolicyPoint(lqr, K, method).hessian
-print(status("VmHWM:") - before)
+print(peak_memory_of(lambda: PolicyPoint(lqr, K, backend).hessian)[0])
 """
 
 
-def hessian_peak_memory(n, m=1, method="structured", seed=0):
+def hessian_peak_memory(n, m=1, backend="structured", seed=0):
     """Peak memory (bytes) added by one exact-Hessian assembly, measured in a child process.
 
-    The child builds ``stable_random_system(n, m, seed)``, resets its peak
-    resident set size (Linux ``/proc/self/clear_refs``), assembles the
-    Hessian at ``K = 0`` (stabilizing for that family) and reports the rise
-    of the peak above the resident size before. Linux only.
+    The child builds ``stable_random_system(n, m, seed)`` and assembles the
+    Hessian at ``K = 0`` (stabilizing for that family) under
+    :func:`lqrlib.harness.peak_memory_of`. Linux only.
     """
-    import subprocess
-    import sys
-
-    out = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(n), str(m), method, str(seed)],
+    out = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(n), str(m), backend, str(seed)],
                          capture_output=True, text=True, check=True)
     return int(out.stdout.strip().splitlines()[-1])
 
@@ -705,14 +540,10 @@ def iteration_cost(sizes, rules=("natural", "gauss_newton", "newton", "newton_cg
     not included (they multiply every rule's cost by the number of trials).
     Returns ``{rule: [seconds per size]}``.
     """
-    from .optimizers import direction
-
     out = {rule: [] for rule in rules}
     for n in sizes:
         lqr = systems.stable_random_system(n, m, seed)
         K = torch.zeros(m, n, dtype=lqr.dtype)
         for rule in rules:
-            fn = lambda: direction(PolicyPoint(lqr, K, "structured"), rule)
-            fn()
-            out[rule].append(_median_time(fn, repeats))
+            out[rule].append(median_time(lambda lqr=lqr, K=K, r=rule: direction(PolicyPoint(lqr, K), r), repeats, warmup=1)[0])
     return out

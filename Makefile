@@ -1,6 +1,7 @@
 # Build and test the book. Everything runs inside .venv (created on demand).
 #
 #   make venv    create .venv and install requirements.txt + lqrlib (editable)
+#   make lint    ruff check (pyflakes + bugbear rules, see pyproject.toml)
 #   make test    library tests, then every notebook under book/ with nbval
 #   make book    execute every notebook and build the HTML (fails on any
 #                warning and on any cell error)
@@ -21,6 +22,12 @@ STAMP  := $(VENV)/.stamp
 # kernelspec says. Each cell may take at most 300 s (as in _config.yml).
 NBVAL_FLAGS := --nbval-lax --nbval-current-env --nbval-cell-timeout=300
 
+# Two pytest-xdist workers (the CI machine has 2 cores), one torch/BLAS thread
+# each. Notebooks go whole to one worker (--dist loadfile): their cells share
+# a kernel. The chapters also call torch.set_num_threads(1) themselves.
+XDIST_FLAGS := -n 2 --dist loadfile
+ONE_THREAD  := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 # Sphinx build: -W turns warnings into errors, --keep-going reports them all.
 # Broken {ref}, {eq}, {numref}, {cite} and markdown links warn (and so fail)
 # without -n. -n (nitpicky) is left off on purpose: with no intersphinx
@@ -33,7 +40,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # kernels' inline backend and silently drop every figure from the book.
 unexport MPLBACKEND
 
-.PHONY: all venv test test-lib test-notebooks book check-html robust lab clean distclean
+.PHONY: all venv lint test test-lib test-notebooks book check-html robust lab clean distclean
 
 all: test book
 
@@ -45,11 +52,15 @@ $(STAMP): requirements.txt pyproject.toml
 	$(PY) -m pip install --no-deps --no-build-isolation -e .
 	@touch $@
 
+lint: venv
+	$(VENV)/bin/ruff check lqrlib tests bench book/protocols.py
+
 test: test-lib test-notebooks
 
 # tests/test_html.py needs the built book: `make check-html` runs it.
+# tests/conftest.py pins torch to one thread per worker.
 test-lib: venv
-	$(PY) -m pytest tests/ --ignore=tests/test_html.py
+	$(ONE_THREAD) $(PY) -m pytest -n 2 tests/ --ignore=tests/test_html.py
 
 # Every page of _build/html in headless Chromium (skips, saying why, without one).
 check-html: book
@@ -60,7 +71,7 @@ robust: venv
 	LQR_ROBUST_FULL=1 $(PY) -m pytest -p no:cacheprovider tests/test_robustness.py
 
 test-notebooks: venv
-	$(PY) -m pytest -p no:cacheprovider $(NBVAL_FLAGS) book/
+	$(ONE_THREAD) $(PY) -m pytest -p no:cacheprovider $(XDIST_FLAGS) $(NBVAL_FLAGS) book/
 
 # The HTML is rebuilt (every notebook re-executed) only when something it is
 # made from changed: the chapters, the library they import, or the config.

@@ -10,6 +10,7 @@ import math
 from numbers import Integral, Real
 
 import numpy as np
+import scipy.sparse
 import torch
 
 from .errors import LQRInputError
@@ -136,6 +137,33 @@ def check_gamma(gamma):
             "with additive noise and gamma = 1 the cost diverges"
         )
     return gamma
+
+
+def check_stein_operator(A, gamma):
+    """Check the operator ``X - gamma A X A'`` of a Stein solve: ``A`` a finite square tensor, ``gamma`` in (0, 1).
+
+    Returns ``gamma`` as a float (see :func:`check_gamma`).
+    """
+    if not isinstance(A, torch.Tensor) or A.dim() != 2 or A.shape[0] != A.shape[1]:
+        shape = tuple(A.shape) if isinstance(A, torch.Tensor) else type(A).__name__
+        raise LQRInputError(f"A must be a square 2-D tensor, got {shape}")
+    if not bool(torch.isfinite(A.detach()).all()):
+        raise LQRInputError("A contains NaN or inf entries; expected finite values")
+    return check_gamma(gamma)
+
+
+def as_float64_matrix(value, name, shape=None):
+    """``value`` (array_like or scipy.sparse) as a finite 2-D float64 numpy array, of ``shape`` if given."""
+    if scipy.sparse.issparse(value):
+        value = value.toarray()
+    array = np.asarray(value, dtype=np.float64)
+    if array.ndim != 2:
+        raise LQRInputError(f"{name} must be a 2-D matrix, got shape {array.shape}")
+    if shape is not None and array.shape != tuple(shape):
+        raise LQRInputError(f"{name} must have shape {tuple(shape)}, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise LQRInputError(f"{name} must have finite entries")
+    return array
 
 
 def check_real(value, name):

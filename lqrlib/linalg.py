@@ -24,7 +24,7 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from ._validation import check_positive_int
+from ._validation import check_positive_int, check_stein_operator
 from .errors import IllConditionedWarning, LQRInputError, NotStabilizingError
 
 __all__ = [
@@ -120,16 +120,6 @@ def commutation(m, n, dtype=torch.float64, device=None):
 def spectral_radius(M):
     """Largest eigenvalue modulus of the square matrix ``M`` (a Python float)."""
     return float(torch.linalg.eigvals(M.detach()).abs().max())
-
-
-def _check_stein_operator(A, gamma):
-    if not isinstance(A, torch.Tensor) or A.dim() != 2 or A.shape[0] != A.shape[1]:
-        shape = tuple(A.shape) if isinstance(A, torch.Tensor) else type(A).__name__
-        raise LQRInputError(f"A must be a square 2-D tensor, got {shape}")
-    if not bool(torch.isfinite(A.detach()).all()):
-        raise LQRInputError("A contains NaN or inf entries; expected finite values")
-    if isinstance(gamma, bool) or not isinstance(gamma, (int, float)) or not 0 < gamma <= 1:
-        raise LQRInputError(f"gamma must lie in (0, 1], got {gamma!r}")
 
 
 def _check_stein_rhs(A, C):
@@ -332,7 +322,7 @@ class SteinSolver:
     """
 
     def __init__(self, A, gamma, max_doublings=64, algorithm="auto", warn=True):
-        _check_stein_operator(A, gamma)
+        gamma = check_stein_operator(A, gamma)
         if algorithm not in ("auto", "doubling", "schur"):
             raise LQRInputError(f"algorithm must be 'auto', 'doubling' or 'schur', got {algorithm!r}")
         self.A, self.gamma = A, gamma
@@ -413,7 +403,7 @@ class SteinSolver:
         """Estimated relative error ``ERROR_FACTOR * condition * eps`` of values built on these solves."""
         return ERROR_FACTOR * self.condition * torch.finfo(self.A.dtype).eps
 
-    def check_conditioning(self, what="the Stein solves of this closed loop"):
+    def check_conditioning(self):
         """Warn (:class:`lqrlib.IllConditionedWarning`) if the solves may miss the accuracy bound.
 
         Called by the constructor (unless ``warn=False``). On the Schur path
@@ -424,21 +414,16 @@ class SteinSolver:
         it for well-conditioned right-hand sides such as ``Sigma_eff``
         (``sqrt(n) |X|_F / |C|_F`` is used, which bounds ``|X|_2 / |C|_2``), is
         judged against the bound, and the first one over it warns.
-
-        Returns the exact estimate on the Schur path, else None.
         """
         eps = torch.finfo(self.A.dtype).eps
         bound = warn_rtol(self.A.dtype)
-        self._what = what
         if self.powers is None:
             est = self.error_estimate()
             if est > bound:
                 self._warn(self.condition, est, bound)
-            return est
-        if ERROR_FACTOR * self._bound * eps <= bound:
-            return None
-        self._watch = True
-        return None
+            return
+        if ERROR_FACTOR * self._bound * eps > bound:
+            self._watch = True
 
     def _warn(self, cond, est, bound):
         self._watch = False
@@ -521,7 +506,7 @@ def solve_stein_kronecker(A, C, gamma, adjoint=False):
     work); it exists to check :func:`solve_stein` and to show the equations
     as written.
     """
-    _check_stein_operator(A, gamma)
+    gamma = check_stein_operator(A, gamma)
     _check_stein_rhs(A, C)
     rho = math.sqrt(gamma) * spectral_radius(A)
     if not rho < 1:

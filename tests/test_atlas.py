@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from conftest import make_lqr, rel_err
-from lqrlib import LQR, IllConditionedWarning, LQRInputError, systems, unvec
+from lqrlib import IllConditionedWarning, LQRInputError, systems, unvec
 from lqrlib.atlas import CurvatureAtlas, curvature_atlas
 
 K1 = np.linspace(-60, 1760, 40)
@@ -156,4 +156,8 @@ def test_bad_systems():
         curvature_atlas("pendulum", [0.0], [0.0])
     with pytest.raises(LQRInputError, match="m \\* n == 2"):
         curvature_atlas(make_lqr(3, 1, seed=1), [0.0], [0.0])
-    assert isinstance(make_lqr(2, 1, seed=1), LQR)
+    # m * n == 2 is accepted, and the one grid point is the system's own cost at K = 0
+    lqr2 = make_lqr(2, 1, seed=1)
+    one = curvature_atlas(lqr2, [0.0], [0.0])
+    assert abs(float(one.cost[0, 0]) - float(lqr2.cost(torch.zeros(1, 2, dtype=torch.float64)))) <= 1e-12 * float(
+        lqr2.cost(torch.zeros(1, 2, dtype=torch.float64)))

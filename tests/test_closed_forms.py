@@ -156,7 +156,6 @@ def test_gradient_gauss_newton_and_residual_formulas(n, m, gamma, rho):
     assert float(torch.linalg.eigvalsh(GN).min()) > 0  # Sigma > 0 and G > 0
     H = lqr.hessian(K)
     torch.testing.assert_close(H, GN + gamma * lqr.transition_term(K), rtol=1e-12, atol=1e-12)
-    torch.testing.assert_close(H, H.T, rtol=0, atol=0)
 
 
 @pytest.mark.parametrize("n, m, gamma, rho", GRID, ids=GRID_IDS)

@@ -1,4 +1,4 @@
-"""The experiment protocols run end to end and return what they promise."""
+"""The book's protocols (book/protocols.py) and lqrlib.harness run end to end and return what they promise."""
 
 import math
 
@@ -9,22 +9,23 @@ import torch
 import protocols
 
 from lqrlib import harness, systems
-from lqrlib.errors import LQRInputError
+from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
+from lqrlib.optimizers import hewer_update
 
 
-def test_check1_closed_forms_match_autograd():
+def test_closed_forms_match_autograd():
     c = protocols.closed_forms_vs_autograd()
-    for method in ("structured", "kronecker"):
-        assert c.grad[method] < 1e-12
-        assert c.hessian[method] < 1e-12
-        assert c.gauss_newton_alone[method] > 0.5  # away from K*, Lambda matters
+    for backend in ("structured", "kronecker"):
+        assert c.grad[backend] < 1e-12
+        assert c.hessian[backend] < 1e-12
+        assert c.gauss_newton_alone[backend] > 0.5  # away from K*, Lambda matters
     assert c.lambda_share_opt < 1e-12
     assert c.grad_norm_opt < 1e-10
     lqr = systems.random_system(3, 2, 1)
     assert lqr.is_stabilizing(c.K)
 
 
-def test_check2_pendulum_second_order_rules_converge():
+def test_pendulum_second_order_rules_converge():
     comp = protocols.pendulum_four_rules(rules=("natural", "gauss_newton", "newton"))
     assert len(comp.starts) == 5
     for rule, hs in comp.histories.items():
@@ -38,19 +39,29 @@ def test_check2_pendulum_second_order_rules_converge():
     assert errs.shape[0] == 5 and np.all(np.isfinite(errs))
 
 
-def test_check3_lambda_share_and_convergence():
+def test_random_gn_vs_newton_lambda_share_and_convergence():
     comp = protocols.random_gn_vs_newton(starts=3)
     share = comp.settings["lambda_share_at_starts"]
     assert share.shape == (3,) and np.all((share > 0) & (share < 1.5))
+    # the share is gamma |Lambda| / |H + gamma Lambda| at each start, recomputed independently
+    lqr = comp.lqr
+    for K0, sh in zip(comp.starts, share):
+        pt = lqr.at(K0)
+        lam = pt.hessian - pt.gauss_newton  # gamma Lambda
+        assert sh == pytest.approx(float(torch.linalg.norm(lam) / torch.linalg.norm(pt.hessian)), rel=1e-10)
     for hs in comp.histories.values():
         assert all(h.converged for h in hs)
 
 
-def test_check4_timing_and_notes():
-    t = protocols.hessian_assembly_timing([8, 32], backends=("kronecker", "structured"), family="reconstruction", repeats=1)
+def test_hessian_assembly_timing_and_notes():
+    t = protocols.hessian_assembly_timing([8, 32], backends=("kronecker", "structured"), family="reconstruction",
+                                          repeats=1)
     assert all(math.isfinite(x) and x > 0 for x in (t.seconds["kronecker"][0], t.seconds["structured"][0]))
     # random_system(32, 1, 32) has no computable K* in float64: recorded, not timed silently
     assert 32 in t.notes and "not computable" in t.notes[32]
+    with pytest.raises((NoStabilizingGainError, RiccatiAccuracyError)):
+        systems.random_system(32, 1, 32).optimal_gain()
+    assert 8 not in t.notes
     s = protocols.hessian_assembly_timing([8, 16, 24], backends=("structured",), family="stable", repeats=1)
     assert all(math.isfinite(x) for x in s.seconds["structured"])
     with pytest.raises(LQRInputError, match="family"):
@@ -88,8 +99,14 @@ def test_building_fixed_protocol_small():
 
 
 def test_reference_solvers_on_a_stable_system():
-    out = protocols.reference_solvers(systems.stable_random_system(6, 2, 0), repeats=1)
+    lqr = systems.stable_random_system(6, 2, 0)
+    out = protocols.reference_solvers(lqr, tol=1e-8, repeats=1)
     assert out["riccati_seconds"] > 0 and out["hewer_converged"]
+    # Hewer's iteration by its own formula from K = 0 reaches the tolerance in the reported iterations
+    K, K_star = torch.zeros(2, 6, dtype=torch.float64), lqr.optimal_gain()
+    for _ in range(out["hewer_iterations"]):
+        K = hewer_update(lqr.at(K))
+    assert float(torch.linalg.matrix_norm(K - K_star)) < 1e-8 * 10
 
 
 def test_peak_memory_sees_the_kronecker_matrix():
@@ -99,10 +116,24 @@ def test_peak_memory_sees_the_kronecker_matrix():
     assert protocols.hessian_peak_memory(n, 1, "structured") < need
 
 
-def test_iteration_cost_shapes():
+def test_iteration_cost_times_each_rule_and_refuses_unknown_ones():
     cost = protocols.iteration_cost([6, 10], rules=("natural", "newton"), repeats=1)
     assert set(cost) == {"natural", "newton"}
     assert all(len(v) == 2 and all(t > 0 for t in v) for v in cost.values())
+    with pytest.raises(LQRInputError, match="rule must be one of"):
+        protocols.iteration_cost([6], rules=("hewer",), repeats=1)
+
+
+def test_median_time_returns_the_median_and_the_last_result():
+    calls = []
+    t, repeats, out = harness.median_time(lambda: calls.append(1) or len(calls), 5, warmup=2)
+    assert repeats == 5 and len(calls) == 7 and out == 7 and t >= 0
+
+
+def test_relative_error_is_scale_free():
+    x, ref = np.array([1.0, 2.0, 2.0]), np.array([1.0, 2.0, 2.5])
+    assert harness.relative_error(x, ref) == pytest.approx(0.5 / float(np.linalg.norm(ref)), rel=1e-15)
+    assert harness.relative_error(1e9 * x, 1e9 * ref) == pytest.approx(harness.relative_error(x, ref), rel=1e-14)
 
 
 # -- where the fixed unit Newton step fails ------------------------------------
@@ -187,3 +218,10 @@ def test_seconds_per_update_counts_moving_updates_only():
         k = max(i + 1 for i in range(h.iterations) if (h.gains[i + 1] - h.gains[i]).abs().max() > 0)
         expect.append(h.time[k] / k)
     assert comp.seconds_per_update("newton") == pytest.approx(np.mean(expect), rel=1e-12)
+
+
+def test_value_iteration_vs_scipy_stops_at_its_own_tolerance():
+    # a looser rtol stops earlier; vi_stopped must judge by that rtol, not by 1e-14
+    r = protocols.value_iteration_vs_scipy(sizes=(8,), rtol=1e-8, max_iter=5000)
+    assert r.vi_finite[0] and 1e-14 < r.vi_change[0] <= 1e-8
+    assert r.vi_stopped(0)

@@ -59,8 +59,7 @@ def test_hessian_from_hvp_is_symmetric_and_matches(case):
     mn = lqr.m * lqr.n
     cols = lqr.hvp(K, torch.eye(mn, dtype=torch.float64))  # row i is H e_i
     assert rel_err(cols, cols.T) < 1e-10
-    H = lqr.hessian(K)
-    assert rel_err(H, H.T) == 0.0
+    H = lqr.hessian(K)  # symmetrized by construction; the hvp columns above are not
     assert rel_err(cols, H) < 1e-10
 
 

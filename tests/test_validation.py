@@ -100,11 +100,14 @@ def test_not_symmetric(name):
         build(**{name: asym(n)})
 
 
-def test_tiny_asymmetry_is_symmetrized():
+def test_tiny_asymmetry_is_accepted_and_changes_nothing_measurable():
     Q = np.eye(N)
     Q[0, 1] += 1e-13
-    lqr = build(Q=Q)
-    torch.testing.assert_close(lqr.Q, lqr.Q.T, rtol=0, atol=0)
+    lqr, exact = build(Q=Q), build(Q=np.eye(N))
+    # the stored weight moved by at most the asymmetry, and the cost by rounding only
+    assert float((lqr.Q - torch.as_tensor(Q)).abs().max()) <= 1e-13
+    K = np.zeros((M, N))
+    assert abs(float(lqr.cost(K)) - float(exact.cost(K))) <= 1e-12 * float(exact.cost(K))
 
 
 @pytest.mark.parametrize("name", ["Q", "Sigma0", "Sigma_w"])

@@ -33,6 +33,7 @@ from __future__ import annotations
 import torch
 
 from .._validation import check_positive_float
+from ..errors import LQRInputError
 from ..linalg import unvec, vec
 from ._common import Estimate, as_generator, check_count, check_gain, check_horizon, check_noise
 from .qfunction import collect_transitions, estimate_sigma, lstdq
@@ -70,8 +71,6 @@ def sampled_hessian(lqr, K, n_rollouts, horizon, generator, explore, noise="gaus
     K = check_gain(lqr, K)
     n_rollouts = check_count(n_rollouts, "n_rollouts")
     if n_rollouts < 2:
-        from ..errors import LQRInputError
-
         raise LQRInputError(f"n_rollouts must be at least 2 (LSTD-Q and Sigma rollouts), got {n_rollouts}")
     horizon = check_horizon(horizon)
     explore = check_positive_float(explore, "explore")

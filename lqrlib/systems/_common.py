@@ -3,31 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-import scipy.io
 import scipy.linalg
-import scipy.sparse
 import torch
 
-from .._validation import check_positive_float
+from .._validation import as_float64_matrix, check_positive_float
 from ..errors import LQRInputError
-
-# ---------------------------------------------------------------------------
-# validation helpers
-# ---------------------------------------------------------------------------
-
-
-def _matrix(name, value, shape=None):
-    """Return ``value`` as a finite 2-D float64 numpy array of ``shape``."""
-    if scipy.sparse.issparse(value):
-        value = value.toarray()
-    array = np.asarray(value, dtype=np.float64)
-    if array.ndim != 2:
-        raise LQRInputError(f"{name} must be a 2-D matrix, got shape {array.shape}")
-    if shape is not None and array.shape != tuple(shape):
-        raise LQRInputError(f"{name} must have shape {tuple(shape)}, got {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise LQRInputError(f"{name} must have finite entries")
-    return array
+from ..lqr import LQR
 
 
 def _per_story(name, value, n_stories):
@@ -46,15 +27,7 @@ def _per_story(name, value, n_stories):
 
 
 def _make_lqr(A, B, Q, R, Sigma0, Sigma_w, gamma):
-    # imported lazily so that this module does not depend on import order
-    from ..lqr import LQR
-
     return LQR(A, B, Q, R, Sigma0, Sigma_w, gamma)
-
-
-# ---------------------------------------------------------------------------
-# discretization
-# ---------------------------------------------------------------------------
 
 
 def zoh(A_c, B_c, ts):
@@ -94,12 +67,12 @@ def zoh(A_c, B_c, ts):
     """
     ts = check_positive_float(ts, "ts")
     as_torch = isinstance(A_c, torch.Tensor)
-    A = _matrix("A_c", A_c.detach().cpu().numpy() if as_torch else A_c)
+    A = as_float64_matrix(A_c.detach().cpu().numpy() if as_torch else A_c, "A_c")
     if A.shape[0] != A.shape[1]:
         raise LQRInputError(f"A_c must be square, got shape {A.shape}")
     n = A.shape[0]
     B_np = B_c.detach().cpu().numpy() if isinstance(B_c, torch.Tensor) else B_c
-    B = _matrix("B_c", B_np)
+    B = as_float64_matrix(B_np, "B_c")
     if B.shape[0] != n:
         raise LQRInputError(f"B_c must have n={n} rows to match A_c, got shape {B.shape}")
     m = B.shape[1]

@@ -10,10 +10,6 @@ from .._validation import check_gamma, check_positive_float, check_real
 from ..errors import LQRInputError
 from ._common import _make_lqr
 
-# ---------------------------------------------------------------------------
-# small examples
-# ---------------------------------------------------------------------------
-
 
 def scalar(a=1.0, b=1.0, q=0.5, r=0.5, sigma0=1.0, sigma_w=1.0, gamma=0.9):
     """Scalar LQR (``n = m = 1``).

@@ -5,17 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.io
 import scipy.linalg
-import scipy.sparse
 
 from .._validation import check_gamma, check_positive_float, check_positive_int
 from ..errors import LQRInputError
 from ._common import _make_lqr, _per_story, zoh
 
-# ---------------------------------------------------------------------------
-# seismic shear building
-# ---------------------------------------------------------------------------
 
 #: Units of the building's state and input (see :func:`shear_building_model`).
 BUILDING_UNITS = {
@@ -324,13 +319,6 @@ def shear_building(
     return _make_lqr(
         A_d, B_d, Q, np.array([[r]]), sigma0 * np.eye(2 * n), Sigma_w, gamma
     )
-
-
-
-
-# ---------------------------------------------------------------------------
-# ground motion
-# ---------------------------------------------------------------------------
 
 
 def ground_input_matrix(ts=0.01, **model_kwargs):

@@ -13,20 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import scipy.io
-import scipy.linalg
-import scipy.sparse
 
-from .._validation import check_gamma, check_positive_float
+from .._validation import as_float64_matrix, check_gamma, check_positive_float
 from ..errors import LQRInputError
-from ._common import _make_lqr, _matrix, zoh
+from ._common import _make_lqr, zoh
 from .shear import shear_building
 
 #: The SLICOT ``build`` benchmark file shipped with the package.
 SLICOT_BUILD_FILE = Path(__file__).resolve().parents[1] / "data" / "slicot_build.mat"
-
-# ---------------------------------------------------------------------------
-# SLICOT benchmark files
-# ---------------------------------------------------------------------------
 
 
 def read_slicot(path):
@@ -58,13 +52,13 @@ def read_slicot(path):
     for key in ("A", "B"):
         if key not in data:
             raise LQRInputError(f"SLICOT file {path} has no key {key!r}")
-    A = _matrix("A", data["A"])
+    A = as_float64_matrix(data["A"], "A")
     if A.shape[0] != A.shape[1]:
         raise LQRInputError(f"A must be square, got shape {A.shape}")
-    B = _matrix("B", data["B"])
+    B = as_float64_matrix(data["B"], "B")
     if B.shape[0] != A.shape[0]:
         raise LQRInputError(f"B must have {A.shape[0]} rows to match A, got shape {B.shape}")
-    C = _matrix("C", data["C"]) if "C" in data else None
+    C = as_float64_matrix(data["C"], "C") if "C" in data else None
     if C is not None and C.shape[1] != A.shape[0]:
         raise LQRInputError(f"C must have {A.shape[0]} columns to match A, got shape {C.shape}")
     return A, B, C
@@ -113,8 +107,8 @@ def load_slicot(path, ts=0.01, gamma=0.99, Q=None, R=None, sigma_w=1.0, sigma0=1
     sigma0 = check_positive_float(sigma0, "sigma0", allow_zero=True)
     A_c, B_c, _ = read_slicot(path)
     n, m = B_c.shape
-    Q = np.eye(n) if Q is None else _matrix("Q", Q, (n, n))
-    R = np.eye(m) if R is None else _matrix("R", R, (m, m))
+    Q = np.eye(n) if Q is None else as_float64_matrix(Q, "Q", (n, n))
+    R = np.eye(m) if R is None else as_float64_matrix(R, "R", (m, m))
     A_d, B_d = zoh(A_c, B_c, ts)
     return _make_lqr(A_d, B_d, Q, R, sigma0 * np.eye(n), sigma_w * np.eye(n), gamma)
 

@@ -56,12 +56,10 @@ class IllConditionedWarning(UserWarning):
     """The problem is so ill-conditioned that a returned value may be inaccurate.
 
     Emitted when the estimated relative error of what lqrlib returns exceeds
-    :data:`lqrlib.linalg.WARN_RTOL` for the dtype (1e-6 in float64, 1e-2 in
-    float32). The estimate is ``cond * eps`` with ``cond`` the norm of the
-    inverse Stein operator of the closed loop (see
-    :attr:`lqrlib.linalg.SteinSolver.condition`); it grows like
-    ``1 / (1 - rho(sqrt(gamma) Acl))`` near the discount boundary and like the
-    square of the transient growth for non-normal closed loops.
+    the accuracy contract stated in :mod:`lqrlib` (:func:`lqrlib.linalg.warn_rtol`
+    of the dtype). The estimate and its growth near the discount boundary and
+    for non-normal closed loops are described at
+    :attr:`lqrlib.linalg.SteinSolver.condition`.
     """
 
 

@@ -119,6 +119,14 @@ def draw_starts(lqr, K_star, count, scale, seed, max_draws=500):
     ------
     LQRInputError
         If fewer than ``count`` stabilizing gains appear in ``max_draws`` draws.
+
+    Examples
+    --------
+    >>> from lqrlib import systems
+    >>> lqr = systems.pendulum()
+    >>> starts = draw_starts(lqr, lqr.optimal_gain(), 3, 0.5, seed=3)
+    >>> len(starts), all(lqr.is_stabilizing(K) for K in starts)
+    (3, True)
     """
     count = check_positive_int(count, "count")
     scale = check_positive_float(scale, "scale")

@@ -73,6 +73,20 @@ class LQR:
         A ``ValueError`` naming the offending argument: wrong shapes, NaN or
         inf entries, asymmetric or indefinite weights or covariances, gamma
         outside (0, 1).
+
+    Examples
+    --------
+    A scalar system, its optimal gain, and the gradient and Hessian there:
+
+    >>> from lqrlib import LQR
+    >>> lqr = LQR([[1.1]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], [[0.0]], 0.9)
+    >>> K = lqr.optimal_gain()
+    >>> bool(lqr.discounted_radius(K) < 1)
+    True
+    >>> bool(lqr.grad(K).abs().max() < 1e-10)
+    True
+    >>> bool((lqr.hessian(K) - lqr.hessian(K, backend="kronecker")).abs().max() < 1e-10)
+    True
     """
 
     def __init__(self, A, B, Q, R, Sigma0, Sigma_w, gamma, backend="structured"):

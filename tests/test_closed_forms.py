@@ -7,7 +7,6 @@ implementations ("structured", "kronecker") against each other.
 
 from __future__ import annotations
 
-import itertools
 from functools import lru_cache
 
 import numpy as np
@@ -17,7 +16,14 @@ import torch
 from conftest import make_lqr, make_stabilizing_gain, rel_err
 from lqrlib import BACKENDS, LQR, structured, unvec, vec
 
-GRID = list(itertools.product([1, 3, 8], [1, 2, 3], [0.5, 0.9, 0.99], [0.9, 1.3]))
+# Every pair of levels of (n, m, gamma, rho) appears in some case (an L9
+# orthogonal array, rho's third column level folded onto its first): 9 cases
+# instead of the full 54-case grid; tests/test_properties.py draws random
+# systems (hypothesis) for the breadth in between.
+_LEVELS = ([1, 3, 8], [1, 2, 3], [0.5, 0.9, 0.99], [0.9, 1.3])
+_L9 = [(0, 0, 0, 0), (0, 1, 1, 1), (0, 2, 2, 0), (1, 0, 1, 0), (1, 1, 2, 0), (1, 2, 0, 1),
+       (2, 0, 2, 1), (2, 1, 0, 0), (2, 2, 1, 0)]
+GRID = [tuple(levels[i] for levels, i in zip(_LEVELS, row)) for row in _L9]
 GRID_IDS = [f"n{n}-m{m}-g{g}-rho{r}" for n, m, g, r in GRID]
 SMALL = [c for c in GRID if c[0] <= 3 and c[2] != 0.5]
 SMALL_IDS = [f"n{n}-m{m}-g{g}-rho{r}" for n, m, g, r in SMALL]

@@ -156,3 +156,58 @@ def test_chapter_follows_the_notation(path):
         for name, line in _violations(cell.cell_type, cell.source):
             problems.append(f"cell {index} ({cell.cell_type}): {name}: {line[:120]}")
     assert not problems, f"{path.relative_to(ROOT)} breaks book/notation.md:\n" + "\n".join(problems)
+
+
+# -- the API pages: docstrings of the modules book/api.md renders ----------------
+
+DOCSTRING_RULES = {
+    "initial covariance spelled S0 (use Sigma0)": r"\bS0\b",
+    "commutation matrix spelled K_mn (use K_{(m,n)})": r"\bK_mn\b",
+}
+
+
+def _api_modules():
+    text = (BOOK / "api.md").read_text(encoding="utf-8")
+    return re.findall(r"^\.\. automodule:: (\S+)", text, re.M)
+
+
+def _docstrings(module):
+    import inspect
+
+    seen = set()
+    out = [(module.__name__, inspect.getdoc(module) or "")]
+    for name, obj in vars(module).items():
+        if getattr(obj, "__module__", None) != module.__name__ or id(obj) in seen:
+            continue
+        seen.add(id(obj))
+        out.append((f"{module.__name__}.{name}", inspect.getdoc(obj) or ""))
+        if inspect.isclass(obj):
+            for attr, member in vars(obj).items():
+                target = member.fget if isinstance(member, property) else getattr(member, "func", member)
+                out.append((f"{module.__name__}.{name}.{attr}", inspect.getdoc(target) or ""))
+    return out
+
+
+@pytest.mark.parametrize("modname", _api_modules())
+def test_api_docstrings_follow_the_notation_page(modname):
+    import importlib
+    import inspect
+
+    module = importlib.import_module(modname)
+    bad = []
+    for where, doc in _docstrings(module):
+        for rule, pattern in DOCSTRING_RULES.items():
+            if re.search(pattern, doc):
+                bad.append(f"{where}: {rule}")
+    # in the modules of the paper's formulas the residual is E, never a parameter named S
+    formulas = modname in ("lqrlib.kronecker", "lqrlib.structured", "lqrlib.lqr", "lqrlib.backends")
+    for name, obj in vars(module).items() if formulas else ():
+        if inspect.isfunction(obj) and obj.__module__ == modname and "S" in inspect.signature(obj).parameters:
+            bad.append(f"{modname}.{name}: parameter S (the residual is E)")
+    assert not bad, bad
+
+
+def test_docstring_rules_catch_their_examples():
+    assert re.search(DOCSTRING_RULES["initial covariance spelled S0 (use Sigma0)"], "tr(P S0)")
+    assert not re.search(DOCSTRING_RULES["initial covariance spelled S0 (use Sigma0)"], "tr(P Sigma0)")
+    assert re.search(DOCSTRING_RULES["commutation matrix spelled K_mn (use K_{(m,n)})"], "(S' kron I) K_mn")

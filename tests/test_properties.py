@@ -42,6 +42,14 @@ def test_grad_matches_autograd(case):
     assert rel_err(lqr.grad(K), g_ad) < 1e-10
 
 
+@given(landscapes(), st.sampled_from(["structured", "kronecker"]))
+def test_hessian_matches_autograd_for_both_backends(case, backend):
+    lqr, K = case
+    f = lambda th: lqr.cost(unvec(th, lqr.m, lqr.n))  # noqa: E731
+    H_ad = torch.autograd.functional.hessian(f, vec(K))
+    assert rel_err(lqr.hessian(K, backend), H_ad) < 1e-8
+
+
 @given(landscapes(), st.integers(0, 1000))
 def test_hvp_is_symmetric(case, seed):
     """u' H v == v' H u for the matrix-free hvp (no symmetrization in that path)."""

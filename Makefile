@@ -76,7 +76,7 @@ test-notebooks: venv
 # The HTML is rebuilt (every notebook re-executed) only when something it is
 # made from changed: the chapters, the library they import, or the config.
 BOOK_HTML    := _build/html/index.html
-BOOK_SOURCES := $(wildcard book/*.ipynb book/*.md book/_static/* book/_ext/*.py) $(wildcard lqrlib/*.py lqrlib/*/*.py lqrlib/data/*) \
+BOOK_SOURCES := $(wildcard book/*.ipynb book/*.md book/*.py book/_static/* book/_ext/*.py) $(wildcard lqrlib/*.py lqrlib/*/*.py lqrlib/data/*) \
                 _config.yml _toc.yml references.bib
 
 book: $(BOOK_HTML)

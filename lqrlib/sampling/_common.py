@@ -3,16 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from numbers import Integral
 
 import torch
 
 from .._validation import check_positive_float, check_positive_int
 from ..errors import LQRInputError, NotStabilizingError
+from .environment import as_environment, as_generator
 
-__all__ = ["Estimate", "as_generator", "check_gain", "check_count", "check_horizon", "check_noise"]
-
-NOISES = ("gaussian", "student-t")
+__all__ = ["Estimate", "as_generator", "as_environment", "check_gain", "env_gain", "check_count",
+           "check_horizon", "discounted_radius"]
 
 
 @dataclass(frozen=True)
@@ -38,32 +37,53 @@ class Estimate:
     extra: dict = field(default_factory=dict)
 
 
-def as_generator(generator, device):
-    """A ``torch.Generator`` on ``device``: ``generator`` itself, or a new one seeded with the int ``generator``."""
-    if isinstance(generator, torch.Generator):
-        if torch.device(generator.device).type != torch.device(device).type:
-            raise LQRInputError(
-                f"generator lives on {generator.device}, expected the system's device {device}"
-            )
-        return generator
-    if isinstance(generator, Integral) and not isinstance(generator, bool):
-        return torch.Generator(device=device).manual_seed(int(generator))
-    raise LQRInputError(f"generator must be a torch.Generator or an int seed, got {generator!r}")
+def discounted_radius(lqr, K):
+    """``rho(sqrt(gamma)(A - B K))`` (``LQR.discounted_radius``; ``spectral_radius`` before issue 15's rename)."""
+    f = getattr(lqr, "discounted_radius", None) or lqr.spectral_radius
+    return float(f(K))
+
+
+def _is_lqr(system):
+    from ..lqr import LQR
+
+    return isinstance(system, LQR)
 
 
 def check_gain(lqr, K, name="K"):
-    """``K`` as an (m, n) tensor of the system, or a batch (S, m, n); every gain gamma-stabilizing."""
-    if isinstance(K, torch.Tensor) and K.dim() == 3:
-        Ks = torch.stack([lqr.as_gain(k, name) for k in K])
-    else:
-        Ks = lqr.as_gain(K, name)[None]
+    """``K`` as an (m, n) tensor of the system, or a batch (S, m, n); every gain gamma-stabilizing (model check)."""
+    batched = isinstance(K, torch.Tensor) and K.dim() == 3
+    Ks = torch.stack([lqr.as_gain(k, name) for k in K]) if batched else lqr.as_gain(K, name)[None]
     for k in Ks:
-        rho = lqr.spectral_radius(k)
+        rho = discounted_radius(lqr, k)
         if not rho < 1:
             raise NotStabilizingError(
                 f"{name} is not gamma-stabilizing: rho(sqrt(gamma) (A - B K)) = {rho:.6g}, expected < 1"
             )
-    return Ks if (isinstance(K, torch.Tensor) and K.dim() == 3) else Ks[0]
+    return Ks if batched else Ks[0]
+
+
+def env_gain(system, K, name="K"):
+    """The environment of ``system`` and ``K`` as a tensor of shape (m, n) or (S, m, n).
+
+    For an :class:`~lqrlib.LQR` (a simulator whose model the caller holds)
+    the gain is also checked to be gamma-stabilizing, a simulator-side
+    referee check; an environment reveals no model, so only the shape and
+    finiteness are checked (a destabilizing gain shows in the data).
+    """
+    if _is_lqr(system):
+        return as_environment(system), check_gain(system, K, name)
+    env = as_environment(system)
+    try:
+        K = torch.as_tensor(K, dtype=env.dtype, device=env.device)
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise LQRInputError(f"{name} must be a numeric (m, n) array, got {type(K).__name__}") from exc
+    if K.dim() == 1 and K.numel() == env.m * env.n:
+        K = K.reshape(env.n, env.m).mT  # vec(K) stacks columns
+    if K.shape[-2:] != (env.m, env.n) or K.dim() not in (2, 3):
+        raise LQRInputError(f"{name} must have shape ({env.m}, {env.n}), got {tuple(K.shape)}")
+    if not bool(torch.isfinite(K).all()):
+        raise LQRInputError(f"{name} contains NaN or inf entries; expected finite values")
+    return env, K
 
 
 def check_count(value, name):
@@ -74,15 +94,6 @@ def check_count(value, name):
 def check_horizon(value):
     """A positive int horizon."""
     return check_positive_int(value, "horizon")
-
-
-def check_noise(noise, dof):
-    """Validate the noise law: ``"gaussian"`` or ``"student-t"`` with an integer ``dof > 2``."""
-    if noise not in NOISES:
-        raise LQRInputError(f"noise must be one of {NOISES}, got {noise!r}")
-    if noise == "student-t":
-        dof = check_positive_int(dof, "dof", minimum=3)
-    return noise, dof
 
 
 def check_radius(radius):

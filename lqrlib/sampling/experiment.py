@@ -1,27 +1,36 @@
 """The sample-efficiency protocol of the chapter "Learning from samples".
 
-:func:`sample_efficiency` runs, for several seeds, the five learners below
-from one starting gain ``K0`` and records the relative cost error
-``(J(K) - J*) / J*`` of the current gain against the cumulative number of
-rollouts (all of horizon ``T``). ``inf`` marks a gain that is not
-gamma-stabilizing (a learner whose iterate leaves the stabilizing set stops).
+:func:`sample_efficiency` runs, for several seeds, the learners of
+:data:`LEARNERS` from one starting gain ``K0`` and records the relative cost
+error ``(J(K) - J*) / J*`` of the current gain after EVERY update against the
+cumulative number of rollouts (all of horizon ``tau``). The learners see the
+system only through an :class:`~lqrlib.sampling.LQRSimulator` (transitions);
+the model is used only by the referee that scores their gains. ``inf`` marks
+a gain that is not gamma-stabilizing (that learner stops there).
 
 * ``"zeroth_order"``: policy gradient with two-point smoothing estimates
   (``directions`` directions, ``2 directions`` rollouts per step, radius
-  ``radius``), fixed step ``zo_step / L`` with ``L`` the larger of
-  ``lambda_max`` of the exact Hessian at ``K0`` and at ``K*`` (tuned with
-  the model, which favours this learner);
-* ``"natural"``: ``K <- K - eta 2 E_hat``, ``eta = nat_step / (2 lambda_max(G_hat))``;
+  ``radius``), independent rollouts at ``K +- U`` (as on a real system), fixed
+  step ``zo_step`` (choose it without the model, e.g. by
+  :func:`tune_zeroth_order_step` on other seeds);
+* ``"zeroth_order_crn"``: the same with common random numbers (simulator only);
+* ``"natural"``: ``K <- K + eta (-2 E_hat)``, ``eta = nat_step / (2 lambda_max(G_hat))``;
 * ``"gauss_newton"``: ``K <- K - G_hat^{-1} E_hat`` (Hewer / Bradtke et al. 1994);
-* ``"newton"``: ``K <- K - D_hat``, the sampled exact-Newton direction
-  (:func:`lqrlib.sampling.newton_direction`), unit step;
-* ``"nominal"``: least-squares (A, B) from the first ``b`` exploring rollouts
-  at ``K0``, then the Riccati gain, for ``b`` on a doubling grid.
+* ``"newton"``: ``K <- K + D_hat``, the sampled exact-Newton direction, unit step;
+* ``"gauss_newton_reuse"``, ``"newton_reuse"``: the same directions from ALL
+  transitions collected so far (off-policy LSTD-Q on the pooled
+  :class:`~lqrlib.sampling.Moments`, updated recursively), up to 20 steps per
+  batch on the pool, each guarded: the largest ``a`` in ``1, 1/2, ..., 1/32``
+  for which the estimated cost (:func:`~lqrlib.sampling.estimated_cost`, same
+  data) of ``K + a D`` is finite, its estimated value matrix positive
+  definite and the estimated cost not above that of ``K``; otherwise no step;
+* ``"nominal"``: least-squares ``(A, B)`` and the Riccati gain, fitted after
+  each batch to exactly the pooled transitions that ``"gauss_newton_reuse"``
+  collected with the same seed (same rollouts, same counts).
 
-The three Q-function learners draw ``ceil(batch0 growth^k)`` fresh rollouts
-at iteration ``k`` (exploration ``explore``), so that their statistical
-error keeps falling; the zeroth-order learner uses a fixed batch, as in
-Recht (2019) and Fazel et al. (2018).
+The Q-function learners draw ``ceil(batch0 growth^k)`` fresh exploring
+rollouts at iteration ``k`` (exploration ``explore``); zeroth order uses a
+fixed batch, as in Recht (2019) and Fazel et al. (2018).
 """
 
 from __future__ import annotations
@@ -35,15 +44,19 @@ import torch
 from .._validation import check_positive_float, check_positive_int
 from ..errors import LQRInputError
 from ..linalg import unvec
-from ._common import check_gain, check_noise
-from .qfunction import collect_transitions, estimate_sigma, gauss_newton_direction, lstdq, natural_direction, q_function
-from .newton import newton_direction, sampled_hessian
+from ._common import check_gain
+from .environment import GAUSSIAN, LQRSimulator, as_noise
+from .newton import hessian_from_transitions, newton_from_transitions
 from .nominal import identify, nominal_gain
+from .qfunction import Moments, _value, collect_transitions, gauss_newton_direction, lstdq, natural_direction
+from .rollouts import run_policy
 from .zeroth_order import zeroth_order_gradient
 
-__all__ = ["METHODS", "ESTIMATORS", "Trace", "SampleEfficiency", "sample_efficiency", "fit_slope", "estimator_errors", "verdict"]
+__all__ = ["LEARNERS", "ESTIMATORS", "Trace", "SampleEfficiency", "sample_efficiency", "fit_slope",
+           "estimator_errors", "verdict", "tune_zeroth_order_step"]
 
-METHODS = ("zeroth_order", "natural", "gauss_newton", "newton", "nominal")
+LEARNERS = ("zeroth_order", "zeroth_order_crn", "natural", "gauss_newton", "newton",
+            "gauss_newton_reuse", "newton_reuse", "nominal")
 
 
 @dataclass
@@ -85,7 +98,7 @@ class SampleEfficiency:
     Attributes
     ----------
     traces : dict
-        ``method -> Trace``.
+        ``learner -> Trace``.
     J_star : float
         Optimal cost.
     start_error : float
@@ -104,12 +117,20 @@ class SampleEfficiency:
     settings: dict = field(default_factory=dict)
 
     def rollouts_to_reach(self, eps):
-        """``method -> median over seeds of the rollouts needed to reach ``eps`` (inf if most never do)."""
+        """``learner -> median over seeds of the rollouts needed to reach ``eps`` (inf if most never do)."""
         return {k: float(np.median(t.reached(eps))) for k, t in self.traces.items()}
 
-    def budget(self, method):
-        """The rollout budget ``method`` was given."""
-        key = "zo_max_rollouts" if method == "zeroth_order" else "max_rollouts"
+    def worst_to_reach(self, eps):
+        """``learner -> the largest rollout count over seeds to reach ``eps`` (inf if a seed never does)."""
+        return {k: float(np.max(t.reached(eps))) for k, t in self.traces.items()}
+
+    def always_stabilizing(self):
+        """``learner -> True if every recorded iterate of every seed was gamma-stabilizing``."""
+        return {k: all(bool(np.isfinite(e).all()) for e in t.errors) for k, t in self.traces.items()}
+
+    def budget(self, learner):
+        """The rollout budget ``learner`` was given."""
+        key = "zo_max_rollouts" if learner.startswith("zeroth_order") else "max_rollouts"
         return self.settings[key]
 
     def median_errors(self, budgets):
@@ -131,38 +152,38 @@ class SampleEfficiency:
         return out
 
 
-def verdict(results, eps_list=(1e-1, 1e-2, 1e-4)):
-    """One row per (system, accuracy): who reaches it with the fewest rollouts (median over seeds).
+def verdict(results, eps_list=(1e-2, 1e-4), reference="nominal"):
+    """Rollouts to each accuracy per (system, learner): median, worst seed, and the ratio to ``reference``.
 
     Parameters
     ----------
     results : dict
-        ``system name -> SampleEfficiency`` (all methods present).
+        ``system name -> SampleEfficiency``.
     eps_list : sequence of float
+    reference : str
+        The learner the ratios are taken against.
 
     Returns
     -------
     list of dict
-        Keys ``system, eps, best, best_rollouts, best_model_free,
-        best_model_free_rollouts, zeroth_order_rollouts, nominal_rollouts,
-        zo_over_best_model_free, model_free_over_nominal`` (inf where a learner
-        never reaches ``eps`` within its budget).
+        One row per (system, learner) with keys ``system, learner, stabilizing``
+        (every iterate of every seed) and, for each ``eps``, ``median[eps]``,
+        ``worst[eps]``, ``ratio[eps]`` (median over the reference's median; inf
+        where never reached).
     """
     rows = []
     for name, res in results.items():
-        for eps in eps_list:
-            need = res.rollouts_to_reach(eps)
-            best = min(need, key=lambda k: need[k])
-            free = {k: v for k, v in need.items() if k not in ("nominal", "zeroth_order")}
-            best_free = min(free, key=lambda k: free[k])
-            bf = free[best_free]
-            rows.append(dict(
-                system=name, eps=eps, best=best, best_rollouts=need[best],
-                best_model_free=best_free, best_model_free_rollouts=bf,
-                zeroth_order_rollouts=need["zeroth_order"], nominal_rollouts=need["nominal"],
-                zo_over_best_model_free=need["zeroth_order"] / bf if math.isfinite(bf) else math.nan,
-                model_free_over_nominal=bf / need["nominal"] if math.isfinite(need["nominal"]) else math.nan,
-            ))
+        stab = res.always_stabilizing()
+        meds = {eps: res.rollouts_to_reach(eps) for eps in eps_list}
+        worst = {eps: res.worst_to_reach(eps) for eps in eps_list}
+        for k in res.traces:
+            row = dict(system=name, learner=k, stabilizing=stab[k], median={}, worst={}, ratio={})
+            for eps in eps_list:
+                ref = meds[eps].get(reference, math.nan)
+                row["median"][eps] = meds[eps][k]
+                row["worst"][eps] = worst[eps][k]
+                row["ratio"][eps] = meds[eps][k] / ref if math.isfinite(ref) and ref > 0 else math.nan
+            rows.append(row)
     return rows
 
 
@@ -175,132 +196,210 @@ def fit_slope(budgets, errors):
     return float(np.polyfit(np.log(b[ok]), np.log(e[ok]), 1)[0])
 
 
-def _rel_error(lqr, K, J_star):
-    if not lqr.is_stabilizing(K):
-        return math.inf
-    return float((lqr.cost(K) - J_star) / J_star)
-
-
-def _zeroth_order(lqr, K0, seeds, horizon, max_rollouts, directions, radius, step, noise, dof, seed0):
+def _referee(lqr):
     J_star = float(lqr.cost(lqr.optimal_gain()))
-    curv = max(float(torch.linalg.eigvalsh(lqr.hessian(k)).max()) for k in (K0, lqr.optimal_gain()))
-    eta = step / curv
-    gen = torch.Generator(device=lqr.device).manual_seed(seed0)
+
+    def rel_error(K):
+        if not bool(torch.isfinite(K).all()) or not lqr.is_stabilizing(K):
+            return math.inf
+        return float((lqr.cost(K) - J_star) / J_star)
+
+    return J_star, rel_error
+
+
+def _zeroth_order(env, rel_error, K0, seeds, horizon, max_rollouts, directions, radius, step, crn, seed0):
+    gen = torch.Generator(device=env.device).manual_seed(seed0)
     Ks = K0.expand(seeds, -1, -1).clone()
     alive = np.ones(seeds, bool)
-    e0 = _rel_error(lqr, K0, J_star)
+    e0 = rel_error(K0)
     rolls, errs = [[0.0] for _ in range(seeds)], [[e0] for _ in range(seeds)]
-    used = 0
-    per_iter = 2 * directions
-    record_every = max(1, (max_rollouts // per_iter) // 60)
-    it = 0
+    used, per_iter = 0, 2 * directions
+    m, n = K0.shape
     while used + per_iter <= max_rollouts and alive.any():
         idx = np.nonzero(alive)[0]
-        g = zeroth_order_gradient(lqr, Ks[idx], directions, radius, horizon, gen, noise=noise, dof=dof).value
-        Ks[idx] = Ks[idx] - eta * unvec(g, lqr.m, lqr.n)
+        g = zeroth_order_gradient(env, Ks[idx], directions, radius, horizon, gen, common_random_numbers=crn).value
+        Ks[idx] = Ks[idx] - step * unvec(g, m, n)
         used += per_iter
-        it += 1
         for s in idx:
-            if not lqr.is_stabilizing(Ks[s]):
-                alive[s] = False
-                rolls[s].append(float(used))
-                errs[s].append(math.inf)
-            elif used <= 1024 or it % record_every == 0:
-                rolls[s].append(float(used))
-                errs[s].append(_rel_error(lqr, Ks[s], J_star))
-    return Trace([np.array(r) for r in rolls], [np.array(e) for e in errs])
-
-
-def _q_learner(lqr, method, K0, seeds, horizon, max_rollouts, batch0, growth, explore, nat_step, noise, dof, seed0):
-    J_star = float(lqr.cost(lqr.optimal_gain()))
-    rolls, errs = [], []
-    for s in range(seeds):
-        gen = torch.Generator(device=lqr.device).manual_seed(seed0 + s)
-        K = K0.clone()
-        r, e = [0.0], [_rel_error(lqr, K, J_star)]
-        used, k = 0, 0
-        while True:
-            b = max(2, math.ceil(batch0 * growth**k))
-            if used + b > max_rollouts:
-                break
-            k += 1
-            used += b
-            try:
-                if method == "newton":
-                    D = newton_direction(lqr, K, b, horizon, gen, explore, noise, dof).value
-                else:
-                    q = q_function(lqr, K, b, horizon, gen, explore, noise, dof)
-                    if method == "natural":
-                        eta = nat_step / (2 * float(torch.linalg.eigvalsh(q.G).max()))
-                        D = eta * natural_direction(q)
-                    else:
-                        D = gauss_newton_direction(q)
-                K = K - D
-            except (LQRInputError, RuntimeError):
-                K = K * math.nan
-            err = _rel_error(lqr, K, J_star)
-            r.append(float(used))
-            e.append(err)
+            err = rel_error(Ks[s])
+            rolls[s].append(float(used))
+            errs[s].append(err)
             if not math.isfinite(err):
-                break
-        rolls.append(np.array(r))
-        errs.append(np.array(e))
-    return Trace(rolls, errs)
+                alive[s] = False
+    return Trace([np.array(r) for r in rolls], [np.array(e) for e in errs]), Ks
 
 
-def _nominal(lqr, K0, seeds, horizon, max_rollouts, explore, noise, dof, seed0):
-    J_star = float(lqr.cost(lqr.optimal_gain()))
-    grid = [2**j for j in range(int(math.log2(max_rollouts)) + 1)]
-    rolls, errs = [], []
-    for s in range(seeds):
-        gen = torch.Generator(device=lqr.device).manual_seed(seed0 + s)
-        data = collect_transitions(lqr, K0, grid[-1], horizon, gen, explore, noise, dof)
-        r, e = [0.0], [_rel_error(lqr, K0, J_star)]
-        for b in grid:
+def _estimated_cost(mo, K, gamma):
+    """``J_hat(K)`` on the moments ``mo``; inf where the estimated value matrix is not positive definite."""
+    try:
+        q = lstdq(mo, K, gamma)
+    except LQRInputError:
+        return math.inf
+    P = _value(q.Theta, K)
+    P = (P + P.mT) / 2
+    if not bool(torch.isfinite(P).all()) or float(torch.linalg.eigvalsh(P)[0]) <= 0:
+        return math.inf
+    return float(torch.trace(P @ mo.Sigma0) + q.q0)
+
+
+def _guarded_step(mo, K, D, gamma, max_halvings=5):
+    """The largest a in 1, 1/2, ... keeping J_hat(K + a D) finite (P_hat > 0) and not above J_hat(K); else 0."""
+    j0 = _estimated_cost(mo, K, gamma)
+    a = 1.0
+    for _ in range(max_halvings + 1):
+        j = _estimated_cost(mo, K + a * D, gamma)
+        if math.isfinite(j) and (not math.isfinite(j0) or j <= j0):
+            return a
+        a /= 2
+    return 0.0
+
+
+def _direction(mo, K, rule, gamma, nat_step):
+    if rule == "newton":
+        return newton_from_transitions(mo, K, gamma).value
+    q = lstdq(mo, K, gamma)
+    if rule == "natural":
+        return nat_step / (2 * float(torch.linalg.eigvalsh(q.G).max())) * natural_direction(q)
+    return gauss_newton_direction(q)
+
+
+def _q_learner(env, rel_error, learner, K0, seed, *, horizon, max_rollouts, batch0, growth, explore, nat_step,
+               inner=20, Q=None, R=None):
+    """One seed of a Q-function learner; returns (rollouts, errors) and, given Q and R, nominal's record.
+
+    Without reuse: one unit step per batch from that batch alone. With reuse:
+    the batch's moments are added to the pool and up to ``inner`` guarded
+    steps are taken on the pool (policy iteration, or Newton, to the fixed
+    point of the pooled estimate: the data are reused to the full).
+    """
+    gen = torch.Generator(device=env.device).manual_seed(seed)
+    reuse = learner.endswith("_reuse")
+    rule = learner.removesuffix("_reuse")
+    K = K0.clone()
+    r, e = [0.0], [rel_error(K)]
+    nom = ([0.0], [rel_error(K0)]) if Q is not None else None
+    pool, used, k = None, 0, 0
+    while True:
+        b = max(2, math.ceil(batch0 * growth**k))
+        if used + b > max_rollouts:
+            break
+        k += 1
+        used += b
+        try:
+            mo = Moments.of(collect_transitions(env, K, b, horizon, gen, explore))
+        except LQRInputError:  # the behaviour gain diverged
+            r.append(float(used))
+            e.append(math.inf)
+            break
+        pool = mo if pool is None else pool + mo
+        if nom is not None:
             try:
-                K = nominal_gain(lqr, data.head(b, horizon)).value
-                err = _rel_error(lqr, K, J_star)
+                err_nom = rel_error(nominal_gain(pool, Q, R, env.gamma).value)
             except LQRInputError:
-                err = math.inf
-            r.append(float(b))
-            e.append(err)
-        rolls.append(np.array(r))
-        errs.append(np.array(e))
-    return Trace(rolls, errs)
+                err_nom = math.inf
+            nom[0].append(float(used))
+            nom[1].append(err_nom)
+        try:
+            if reuse:
+                for _ in range(inner):
+                    D = _direction(pool, K, rule, env.gamma, nat_step)
+                    a = _guarded_step(pool, K, D, env.gamma)
+                    K = K + a * D
+                    if a == 0 or float(torch.linalg.norm(a * D)) <= 1e-10 * float(torch.linalg.norm(K)):
+                        break
+            else:
+                K = K + _direction(mo, K, rule, env.gamma, nat_step)
+        except (LQRInputError, RuntimeError):
+            K = K * math.nan
+        err = rel_error(K)
+        r.append(float(used))
+        e.append(err)
+        if not math.isfinite(err):
+            break
+    return (np.array(r), np.array(e)), (None if nom is None else (np.array(nom[0]), np.array(nom[1])))
 
 
-def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, methods=METHODS,
-                      explore=1.0, directions=20, radius=0.05, zo_step=0.5, zo_max_rollouts=None,
-                      batch0=2.0, growth=1.5, nat_step=0.5, noise="gaussian", dof=5, seed=0):
+def _measured_cost(env, K, rollouts, horizon, gen):
+    """Mean return of ``K`` over ``rollouts`` fresh rollouts (inf if they diverge): a model-free score."""
+    if not bool(torch.isfinite(K).all()):
+        return math.inf
+    try:
+        return float(run_policy(env, K, rollouts, horizon, gen).returns.mean())
+    except LQRInputError:
+        return math.inf
+
+
+def tune_zeroth_order_step(lqr, K0, steps, seeds=4, horizon=60, max_rollouts=4000, directions=20, radius=0.05,
+                           common_random_numbers=False, noise=GAUSSIAN, seed=1000, eval_rollouts=400):
+    """Pick a zeroth-order step from ``steps`` on tuning seeds, without the model.
+
+    Each candidate runs zeroth-order policy gradient on the simulator for
+    ``seeds`` seeds (generator seeded ``seed``, keep it disjoint from the
+    evaluation seeds) and is scored by the median over seeds of the mean
+    measured return of its final gain (``eval_rollouts`` rollouts); a
+    candidate that destabilizes any seed scores inf. The tuning rollouts are
+    not counted in any budget (say so where the step is used).
+
+    Returns
+    -------
+    float
+        The candidate with the lowest score.
+    """
+    env = LQRSimulator(lqr, noise)
+    K0 = check_gain(lqr, K0)
+    best, best_score = None, math.inf
+    for step in steps:
+        _, Ks = _zeroth_order(env, lambda K: 0.0 if bool(torch.isfinite(K).all()) else math.inf, K0, seeds,
+                              horizon, max_rollouts, directions, radius, float(step), common_random_numbers, seed)
+        gen = torch.Generator(device=env.device).manual_seed(seed + 1)
+        scores = []
+        for k in Ks:
+            scores.append(_measured_cost(env, k, eval_rollouts, horizon, gen))
+        score = float(np.median(scores)) if all(math.isfinite(s) for s in scores) else math.inf
+        if score < best_score:
+            best, best_score = float(step), score
+    if best is None:
+        raise LQRInputError(f"steps must hold a step that keeps every tuning seed stabilizing, got {list(steps)}")
+    return best
+
+
+def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners=LEARNERS, explore=1.0,
+                      directions=20, radius=0.05, zo_step=1e-3, zo_max_rollouts=None, batch0=2.0, growth=1.5,
+                      nat_step=0.5, noise=GAUSSIAN, seed=0, environment=None):
     """Rollouts needed by each learner to reach a relative cost error (the chapter's experiment).
 
     Parameters
     ----------
     lqr : LQR
+        The system. The learners get only ``LQRSimulator(lqr, noise)``; the
+        model scores their gains (the referee) and gives nominal control the
+        cost weights ``Q``, ``R``.
     K0 : array_like
-        Gamma-stabilizing starting gain (and the behaviour gain of nominal control).
+        Gamma-stabilizing starting gain.
     seeds : int
         Independent repetitions (seed ``seed + s`` for the Q-function learners
         and nominal control; one generator seeded ``seed`` for the batched
         zeroth-order runs).
     horizon : int
-        Rollout length ``T``.
+        Rollout length ``tau``.
     max_rollouts : int
         Budget of every learner (``zo_max_rollouts`` for zeroth order, default the same).
-    methods : sequence of str
-        Subset of :data:`METHODS`.
+    learners : sequence of str
+        Subset of :data:`LEARNERS`.
     explore : float
         Input exploration standard deviation (Q-function learners, nominal control).
     directions, radius, zo_step : int, float, float
-        Zeroth-order directions per step, smoothing radius, step
-        (times ``1 / L``, see above).
+        Zeroth-order directions per step, smoothing radius, step (absolute).
     batch0, growth : float
         Rollouts at iteration ``k``: ``ceil(batch0 growth^k)`` (at least 2).
     nat_step : float
         Natural-gradient step as a fraction of ``1 / (2 lambda_max(G_hat))``.
-    noise, dof
-        Noise law (see :func:`lqrlib.sampling.rollout`).
+    noise : Noise or str
+        Noise law of the simulator.
     seed : int
+    environment : environment, optional
+        What the learners see instead of ``LQRSimulator(lqr, noise)`` (it must
+        simulate ``lqr``; ``lqr`` remains the referee).
 
     Returns
     -------
@@ -312,36 +411,51 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, methods=
     max_rollouts = check_positive_int(max_rollouts, "max_rollouts", minimum=2)
     zo_max = max_rollouts if zo_max_rollouts is None else check_positive_int(zo_max_rollouts, "zo_max_rollouts", 2)
     explore = check_positive_float(explore, "explore")
-    noise, dof = check_noise(noise, dof)
-    bad = [m for m in methods if m not in METHODS]
-    if bad or not methods:
-        raise LQRInputError(f"methods must be a non-empty subset of {METHODS}, got {methods!r}")
-    J_star = float(lqr.cost(lqr.optimal_gain()))
+    zo_step = check_positive_float(zo_step, "zo_step")
+    noise = as_noise(noise)
+    learners = tuple(learners)
+    bad = [k for k in learners if k not in LEARNERS]
+    if bad or not learners:
+        raise LQRInputError(f"learners must be a non-empty subset of {LEARNERS}, got {learners!r}")
+    env = LQRSimulator(lqr, noise) if environment is None else environment
+    J_star, rel_error = _referee(lqr)
+    q_kw = dict(horizon=horizon, max_rollouts=max_rollouts, batch0=batch0, growth=growth, explore=explore,
+                nat_step=nat_step)
     traces = {}
-    for m in methods:
-        if m == "zeroth_order":
-            traces[m] = _zeroth_order(lqr, K0, seeds, horizon, zo_max, directions, radius, zo_step,
-                                      noise, dof, seed)
-        elif m == "nominal":
-            traces[m] = _nominal(lqr, K0, seeds, horizon, max_rollouts, explore, noise, dof, seed)
+    for k in learners:
+        if k.startswith("zeroth_order"):
+            traces[k], _ = _zeroth_order(env, rel_error, K0, seeds, horizon, zo_max, directions, radius, zo_step,
+                                         k.endswith("_crn"), seed)
+        elif k == "nominal":
+            continue
         else:
-            traces[m] = _q_learner(lqr, m, K0, seeds, horizon, max_rollouts, batch0, growth, explore,
-                                   nat_step, noise, dof, seed)
-    settings = dict(explore=explore, directions=directions, radius=radius, zo_step=zo_step,
-                    batch0=batch0, growth=growth, nat_step=nat_step, noise=noise, dof=dof,
-                    max_rollouts=max_rollouts, zo_max_rollouts=zo_max)
-    return SampleEfficiency(traces, J_star, _rel_error(lqr, K0, J_star), horizon, seeds, settings)
+            runs = [_q_learner(env, rel_error, k, K0, seed + s, **q_kw,
+                               **(dict(Q=lqr.Q, R=lqr.R) if k == "gauss_newton_reuse" and "nominal" in learners
+                                  else {}))
+                    for s in range(seeds)]
+            traces[k] = Trace([a[0][0] for a in runs], [a[0][1] for a in runs])
+            if runs[0][1] is not None:
+                traces["nominal"] = Trace([a[1][0] for a in runs], [a[1][1] for a in runs])
+    if "nominal" in learners and "nominal" not in traces:
+        runs = [_q_learner(env, rel_error, "gauss_newton_reuse", K0, seed + s, **q_kw, Q=lqr.Q, R=lqr.R)
+                for s in range(seeds)]
+        traces["nominal"] = Trace([a[1][0] for a in runs], [a[1][1] for a in runs])
+    traces = {k: traces[k] for k in learners}
+    settings = dict(explore=explore, directions=directions, radius=radius, zo_step=zo_step, batch0=batch0,
+                    growth=growth, nat_step=nat_step, noise=noise, max_rollouts=max_rollouts, zo_max_rollouts=zo_max)
+    return SampleEfficiency(traces, J_star, rel_error(K0), horizon, seeds, settings)
 
 
-ESTIMATORS = ("zeroth_order", "lstdq", "sigma", "hessian", "nominal")
+ESTIMATORS = ("zeroth_order", "zeroth_order_crn", "lstdq", "sigma", "hessian", "newton", "nominal")
 
 
-def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.05, seed=0):
+def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.05, seed=0, noise=GAUSSIAN):
     """Relative errors of each estimator against its closed form, for growing sample sizes.
 
     Parameters
     ----------
     lqr : LQR
+        The referee; the estimators get ``LQRSimulator(lqr, noise)`` only.
     K : array_like
         A gamma-stabilizing gain.
     sizes : sequence of int
@@ -354,31 +468,38 @@ def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.0
     -------
     dict
         ``estimator -> array (seeds, len(sizes))`` of relative errors:
-        ``"zeroth_order"`` (two-point gradient vs ``lqr.grad``), ``"lstdq"``
-        (``[G, E]`` vs ``lqr.at(K).G, .E``), ``"sigma"`` (vs ``.Sigma``),
-        ``"hessian"`` (sampled exact Hessian vs ``lqr.hessian``),
-        ``"nominal"`` (``[A_hat, B_hat]`` vs ``[A, B]``).
+        ``"zeroth_order"`` / ``"zeroth_order_crn"`` (two-point gradient,
+        independent / common random numbers, vs ``lqr.grad``), ``"lstdq"``
+        (``[G, E]``), ``"sigma"`` (off-policy ``Sigma_hat``), ``"hessian"``
+        (model-free exact Hessian vs ``lqr.hessian``), ``"newton"`` (the Newton
+        direction vs ``-hessian^{-1} grad``), ``"nominal"`` (``[A_hat, B_hat]``).
+        All but zeroth order come from the same exploring transitions.
     """
     K = check_gain(lqr, K)
     seeds = check_positive_int(seeds, "seeds")
     sizes = [check_positive_int(s, "sizes", minimum=2) for s in sizes]
+    env = LQRSimulator(lqr, noise)
     pt = lqr.at(K)
+    m, n = K.shape
 
     def rel(a, b):
         return float(torch.linalg.norm((a - b).flatten()) / torch.linalg.norm(b.flatten()))
 
     out = {k: np.empty((seeds, len(sizes))) for k in ESTIMATORS}
     GE = torch.cat([pt.G, pt.E], 1)
-    AB = torch.cat([lqr.A, lqr.B], 1)
+    D_true = -unvec(torch.linalg.solve(pt.hessian, pt.grad), m, n)
     for s in range(seeds):
         for j, N in enumerate(sizes):
             gen = torch.Generator(device=lqr.device).manual_seed(seed + 1000 * s + j)
-            out["zeroth_order"][s, j] = rel(
-                zeroth_order_gradient(lqr, K, N // 2, radius, horizon, gen).value, pt.grad)
-            tr = collect_transitions(lqr, K, N, horizon, gen, explore)
+            for crn, key in ((False, "zeroth_order"), (True, "zeroth_order_crn")):
+                g = zeroth_order_gradient(env, K, N // 2, radius, horizon, gen, common_random_numbers=crn).value
+                out[key][s, j] = rel(g, pt.grad)
+            tr = collect_transitions(env, K, N, horizon, gen, explore)
             q = lstdq(tr, K, lqr.gamma)
             out["lstdq"][s, j] = rel(torch.cat([q.G, q.E], 1), GE)
-            out["nominal"][s, j] = rel(torch.cat(identify(tr), 1), AB)
-            out["sigma"][s, j] = rel(estimate_sigma(lqr, K, N, horizon, gen).value, pt.Sigma)
-            out["hessian"][s, j] = rel(sampled_hessian(lqr, K, N, horizon, gen, explore).value, pt.hessian)
+            out["nominal"][s, j] = rel(torch.cat(identify(tr), 1), torch.cat([lqr.A, lqr.B], 1))
+            h = hessian_from_transitions(tr, K, lqr.gamma)
+            out["sigma"][s, j] = rel(h.extra["Sigma"], pt.Sigma)
+            out["hessian"][s, j] = rel(h.value, pt.hessian)
+            out["newton"][s, j] = rel(newton_from_transitions(tr, K, lqr.gamma).value, D_true)
     return out

@@ -1,128 +1,131 @@
-"""The exact Newton direction (Eqs 21-23) from samples.
+"""The exact Newton direction (Eqs 21-23) from transitions alone.
 
-The exact Hessian is the derivative of the gradient, ``grad J(K) = 2 E_K Sigma_K``
-(Eq 16). Both factors have model-free estimates that are smooth functions of
-``K`` on FIXED data:
+The exact Hessian is the derivative of the gradient ``grad J(K) = vec(2 E_K Sigma_K)``
+(Eq 16). Differentiating only the first factor, ``Sigma`` held fixed,
 
-* ``E_K = Theta_uu(K) K - Theta_ux(K)`` from off-policy LSTD-Q
-  (:func:`lqrlib.sampling.qfunction.lstdq`): one set of exploring transitions, the
-  target gain entering only through the next actions ``-K x'``;
-* ``Sigma_K`` from rollouts with their initial states and noises held fixed
-  (common random numbers): each state ``x_t`` is a polynomial in ``K``.
+.. math::
 
-The sampled Hessian is the Jacobian of ``vec(2 E_hat(K) Sigma_hat(K))`` in
-``vec(K)`` (by autograd), symmetrized. It contains the Gauss-Newton part
-``2 Sigma kron G`` AND the transition term ``gamma Lambda``: how ``P`` changes
-with ``K`` enters through ``d Theta / d K``, i.e. through the Q-functions of
-the neighbouring gains evaluated on the same data.
+    J_1 = \\frac{\\partial \\operatorname{vec}(2 E_{K'} \\Sigma_K)}{\\partial \\operatorname{vec} K'}
+        = 2 (\\Sigma \\otimes G) - 2 \\gamma L, \\qquad
+    L = (\\Sigma A_K^\\top \\otimes B^\\top) \\frac{\\partial \\operatorname{vec} P}{\\partial \\theta},
 
-Consistency: the LSTD-Q matrix and right side are sample means of
-polynomials in ``K`` (features quadratic in ``K x'``), so they and all their
-``K``-derivatives are polynomials whose coefficients are sample moments of
-``(x, u, x')``; by the law of large numbers the coefficients converge, hence
-``E_hat`` and its derivatives converge to ``E`` and its derivatives,
-uniformly near ``K``, wherever the limit matrix is invertible. Likewise
-``Sigma_hat(K)`` is a polynomial (degree ``2T``) in ``K`` with sample-mean
-coefficients, converging with its derivatives to ``Sigma_T(K)``, which is
-``gamma^T``-close to ``Sigma_K``. The error is ``O(N^{-1/2})`` plus
-``O(gamma^T)``.
+because ``dE = G dK - gamma B' dP A_K``. The exact Hessian of Eqs 21-23 is
+``2 (Sigma kron G) - 2 gamma (L + L')``, so
+
+.. math::
+
+    \\nabla^2 J = J_1 + J_1^\\top - 2 (\\Sigma \\otimes G):
+
+the transition term needs no derivative of ``Sigma`` (hence no model to
+simulate states with). Every piece has an off-policy estimate from ONE set of
+exploring transitions:
+
+* ``E_hat(K') = Theta_uu(K') K' - Theta_ux(K')`` by LSTD-Q
+  (:func:`lqrlib.sampling.lstdq`), a smooth function of the target ``K'``
+  (it enters only through the next actions ``-K' x'``), differentiated by
+  autograd at ``K' = K``;
+* ``G_hat = Theta_uu(K)`` from the same Q-function;
+* ``Sigma_hat`` by :func:`lqrlib.sampling.lstd_sigma` (LSTD with the stage
+  costs ``x_i x_j`` and the observed initial states).
+
+Consistency: the LSTD matrix and right-hand sides are sample means of
+polynomials in ``K'``, so they and their ``K'``-derivatives converge by the
+law of large numbers, uniformly near ``K``; wherever the limit matrix is
+invertible ``E_hat``, its Jacobian, ``G_hat`` and ``Sigma_hat`` converge at
+the rate ``O(M^{-1/2})`` in the number ``M`` of transitions (no truncation
+bias: each transition is used as it is).
 """
 
 from __future__ import annotations
 
 import torch
 
-from .._validation import check_positive_float
+from ..errors import LQRInputError
 from ..linalg import unvec, vec
-from ._common import Estimate, as_generator, check_count, check_gain, check_horizon, check_noise
-from .qfunction import collect_transitions, estimate_sigma, lstdq
-from .rollouts import _scaled, draw_noise
+from ._common import Estimate, env_gain
+from .qfunction import Moments, Transitions, collect_transitions, lstd_sigma, lstdq
 
-__all__ = ["sampled_hessian", "newton_direction"]
+__all__ = ["sampled_hessian", "newton_direction", "hessian_from_transitions", "newton_from_transitions"]
 
 
-def sampled_hessian(lqr, K, n_rollouts, horizon, generator, explore, noise="gaussian", dof=5):
-    """Sampled gradient and exact Hessian at ``K``.
-
-    Half of the rollouts (rounded up) explore and feed LSTD-Q, the other half
-    (at least one) run ``u = -K x`` and feed ``Sigma_hat``.
+def hessian_from_transitions(transitions, K, gamma):
+    """Sampled gradient and exact Hessian at ``K`` from transitions (any exploring behaviour).
 
     Parameters
     ----------
-    lqr : LQR
-    K : array_like
-        A gamma-stabilizing gain.
-    n_rollouts : int
-        Total rollouts, at least 2.
-    horizon : int
-    generator : torch.Generator or int
-    explore : float
-        Exploration standard deviation of the LSTD-Q rollouts, positive.
-    noise, dof
-        Noise law.
+    transitions : Transitions or Moments
+        The data (pooled moments for data reuse).
+    K : torch.Tensor, shape (m, n)
+    gamma : float
 
     Returns
     -------
     Estimate
-        ``value``: the mn x mn symmetrized Hessian estimate; ``extra`` holds
-        ``grad`` (vec, length mn), ``E``, ``G`` and ``Sigma``.
+        ``value``: the mn x mn Hessian estimate ``J1 + J1' - 2 Sigma_hat kron G_hat``
+        (symmetric by construction); ``extra`` holds ``grad`` (vec, length mn),
+        ``E``, ``G`` and ``Sigma``.
     """
-    K = check_gain(lqr, K)
-    n_rollouts = check_count(n_rollouts, "n_rollouts")
-    if n_rollouts < 2:
-        from ..errors import LQRInputError
-
-        raise LQRInputError(f"n_rollouts must be at least 2 (LSTD-Q and Sigma rollouts), got {n_rollouts}")
-    horizon = check_horizon(horizon)
-    explore = check_positive_float(explore, "explore")
-    noise, dof = check_noise(noise, dof)
-    gen = as_generator(generator, lqr.device)
-    n_q = (n_rollouts + 1) // 2
-    n_s = n_rollouts - n_q
-    tr = collect_transitions(lqr, K, n_q, horizon, gen, explore, noise, dof)
-    n, m = lqr.n, lqr.m
-    x0 = _scaled(draw_noise((n_s, n), gen, lqr.dtype, lqr.device, noise, dof), lqr.Sigma0)
-    w = _scaled(draw_noise((horizon, n_s, n), gen, lqr.dtype, lqr.device, noise, dof), lqr.Sigma_w)
-
-    def parts(theta):
-        Kt = unvec(theta, m, n)
-        q = lstdq(tr, Kt, lqr.gamma)
-        Sig = estimate_sigma(lqr, Kt, n_s, horizon, None, x0=x0, w=w).value
-        return q, Sig
+    if not isinstance(transitions, (Transitions, Moments)):
+        raise LQRInputError(f"transitions must be a Transitions or Moments, got {type(transitions).__name__}")
+    mo = Moments.of(transitions)
+    m, n = K.shape
+    K = K.detach()
+    q = lstdq(mo, K, gamma)
+    Sig = lstd_sigma(mo, K, gamma)
 
     def grad_fn(theta):
-        q, Sig = parts(theta)
-        return vec(2 * q.E @ Sig)
+        return vec(2 * lstdq(mo, unvec(theta, m, n), gamma).E @ Sig)
 
-    theta = vec(K).detach()
-    H = torch.autograd.functional.jacobian(grad_fn, theta)
+    J1 = torch.autograd.functional.jacobian(grad_fn, vec(K))
+    H = J1 + J1.mT - 2 * torch.kron(Sig, q.G)
     H = (H + H.mT) / 2
-    q, Sig = parts(theta)
     g = vec(2 * q.E @ Sig)
-    return Estimate(H, n_rollouts, n_rollouts * horizon,
-                    extra=dict(grad=g, E=q.E, G=q.G, Sigma=Sig))
+    return Estimate(H, mo.rollouts, mo.count, extra=dict(grad=g, E=q.E, G=q.G, Sigma=Sig))
 
 
-def newton_direction(lqr, K, n_rollouts, horizon, generator, explore, noise="gaussian", dof=5):
-    """Sampled exact-Newton direction ``D`` (m x n) solving ``(H + gamma Lambda) vec(D) = grad``.
+def newton_from_transitions(transitions, K, gamma):
+    """Sampled exact-Newton descent direction ``D = -(H + gamma Lambda)^{-1} grad`` (m x n), to be added.
 
-    The step is ``K - D``. See :func:`sampled_hessian` for the estimates; if
-    the sampled Hessian is not positive definite the direction is the
-    Gauss-Newton one ``G_hat^{-1} E_hat`` (recorded in ``extra["fallback"]``).
+    If the sampled Hessian is not positive definite the direction is the
+    Gauss-Newton one ``-G_hat^{-1} E_hat`` (``extra["fallback"]`` is True).
+    """
+    est = hessian_from_transitions(transitions, K, gamma)
+    H, g = est.value, est.extra["grad"]
+    m, n = K.shape
+    L, info = torch.linalg.cholesky_ex(H)
+    if int(info) == 0:
+        D = -unvec(torch.cholesky_solve(g[:, None], L)[:, 0], m, n)
+        fallback = False
+    else:
+        D = -torch.linalg.solve(est.extra["G"], est.extra["E"])
+        fallback = True
+    return Estimate(D, est.rollouts, est.transitions, extra=dict(est.extra, hessian=H, fallback=fallback))
+
+
+def sampled_hessian(system, K, n_rollouts, horizon, generator, explore):
+    """Collect exploring rollouts at ``K`` and return :func:`hessian_from_transitions` of them.
+
+    Parameters
+    ----------
+    system : environment or LQR
+        Seen only through transitions (see :mod:`lqrlib.sampling.environment`).
+    K : array_like
+    n_rollouts, horizon : int
+    generator : torch.Generator or int
+    explore : float
+        Exploration standard deviation, positive.
 
     Returns
     -------
     Estimate
-        ``value``: the m x n direction; ``extra`` as in :func:`sampled_hessian`
-        plus ``hessian`` and ``fallback``.
     """
-    est = sampled_hessian(lqr, K, n_rollouts, horizon, generator, explore, noise, dof)
-    H, g = est.value, est.extra["grad"]
-    L, info = torch.linalg.cholesky_ex(H)
-    if int(info) == 0:
-        D = unvec(torch.cholesky_solve(g[:, None], L)[:, 0], lqr.m, lqr.n)
-        fallback = False
-    else:
-        D = torch.linalg.solve(est.extra["G"], est.extra["E"])
-        fallback = True
-    return Estimate(D, est.rollouts, est.transitions, extra=dict(est.extra, hessian=H, fallback=fallback))
+    env, K = env_gain(system, K)
+    tr = collect_transitions(env, K, n_rollouts, horizon, generator, explore)
+    return hessian_from_transitions(tr, K, env.gamma)
+
+
+def newton_direction(system, K, n_rollouts, horizon, generator, explore):
+    """Collect exploring rollouts at ``K`` and return :func:`newton_from_transitions` of them."""
+    env, K = env_gain(system, K)
+    tr = collect_transitions(env, K, n_rollouts, horizon, generator, explore)
+    return newton_from_transitions(tr, K, env.gamma)

@@ -20,7 +20,7 @@ __all__ = ["identify", "nominal_gain"]
 
 
 def identify(transitions):
-    """Least-squares ``(A_hat, B_hat)`` from transitions.
+    """Least-squares ``(A_hat, B_hat)`` from transitions (or their pooled :class:`Moments`, normal equations).
 
     Returns
     -------
@@ -31,6 +31,16 @@ def identify(transitions):
     LQRInputError
         With fewer transitions than ``n + m`` (under-determined).
     """
+    from .qfunction import Moments
+
+    if isinstance(transitions, Moments):
+        n, m, count = transitions.n, transitions.m, transitions.count
+        if count < n + m:
+            raise LQRInputError(f"transitions must number at least n + m = {n + m}, got {count}")
+        ZZ, ZX = transitions.ZZ, transitions.ZX
+        s = torch.diagonal(ZZ).sqrt().clamp(min=torch.finfo(ZZ.dtype).tiny)
+        Theta = torch.linalg.solve(ZZ / s[:, None] / s[None, :], ZX / s[:, None]) / s[:, None]
+        return Theta[:n].mT, Theta[n:].mT
     x, u, xn = transitions.x, transitions.u, transitions.x_next
     n, m = x.shape[1], u.shape[1]
     if transitions.count < n + m:
@@ -40,15 +50,19 @@ def identify(transitions):
     return Theta[:n].mT, Theta[n:].mT
 
 
-def nominal_gain(lqr, transitions):
-    """The Riccati gain of the identified model (certainty equivalence).
+def nominal_gain(transitions, Q, R, gamma):
+    """The Riccati gain of the identified model with the known cost (certainty equivalence).
 
     Parameters
     ----------
-    lqr : LQR
-        The true system; only its cost (``Q``, ``R``, ``gamma``) and noise
-        covariances are used (the covariances do not change the gain).
     transitions : Transitions
+        Any excited transitions (Recht's open-loop white-noise inputs, or the
+        learners' exploring rollouts).
+    Q, R : torch.Tensor
+        The cost weights, known to the designer (the cost is specified, the
+        dynamics are not).
+    gamma : float
+        Discount.
 
     Returns
     -------
@@ -61,6 +75,9 @@ def nominal_gain(lqr, transitions):
         If the identified model has no gamma-stabilizing gain.
     """
     A_hat, B_hat = identify(transitions)
-    model = LQR(A_hat, B_hat, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma)
+    n = A_hat.shape[0]
+    eye = torch.eye(n, dtype=A_hat.dtype, device=A_hat.device)
+    # Sigma0 and Sigma_w do not change the optimal gain; identity and zero stand in for them
+    model = LQR(A_hat, B_hat, Q, R, eye, 0 * eye, gamma)
     K = model.optimal_gain()
     return Estimate(K, transitions.rollouts, transitions.count, extra=dict(A=A_hat, B=B_hat))

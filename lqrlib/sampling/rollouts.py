@@ -1,6 +1,7 @@
-"""Batched rollouts of the discounted stochastic LQR.
+"""Batched rollouts of a policy ``u = -K x`` (+ exploration) on an environment.
 
-All trajectories of a batch advance together: one tensor operation per time
+Rollouts see the system only through :mod:`~lqrlib.sampling.environment`
+(``reset`` / ``step``). On a simulated LQR all trajectories of a batch advance together: one tensor operation per time
 step over the whole batch,
 
 .. math::
@@ -33,10 +34,11 @@ from dataclasses import dataclass
 import torch
 
 from .._validation import check_positive_float
-from ..errors import LQRInputError
-from ._common import as_generator, check_count, check_gain, check_horizon, check_noise
+from ..errors import LQRInputError, NotStabilizingError
+from ._common import check_count, check_gain, check_horizon, env_gain
+from .environment import as_generator
 
-__all__ = ["Rollouts", "rollout", "simulate", "truncation_bias", "truncated_cost", "sqrt_psd", "draw_noise"]
+__all__ = ["Rollouts", "rollout", "run_policy", "truncation_bias", "truncated_cost"]
 
 
 @dataclass(frozen=True)
@@ -74,110 +76,65 @@ class Rollouts:
         return self.n_rollouts * self.horizon
 
 
-def sqrt_psd(S):
-    """A symmetric square root of a PSD matrix (eigenvalues clipped at 0); works for singular ``S``."""
-    lam, U = torch.linalg.eigh(S)
-    return (U * lam.clamp(min=0).sqrt()) @ U.mT
-
-
-def _factor(S):
-    """A square-root factor of PSD ``S``: the vector of square roots when ``S`` is diagonal, else ``S^{1/2}``."""
-    if bool((S == torch.diag(torch.diagonal(S))).all()):
-        return torch.diagonal(S).clamp(min=0).sqrt()
-    return sqrt_psd(S)
-
-
-def _apply(z, L):
-    """``z @ S^{1/2}`` for rows ``z`` given ``L = _factor(S)`` (O(n) per row for diagonal ``S``)."""
-    return z * L if L.dim() == 1 else z @ L
-
-
-def _scaled(z, S):
-    """``z @ S^{1/2}`` for rows ``z``."""
-    return _apply(z, _factor(S))
-
-
-def draw_noise(shape, generator, dtype, device, noise="gaussian", dof=5):
-    """Standardized noise of ``shape`` (last axis the vector): identity covariance.
-
-    ``"gaussian"``: standard normal. ``"student-t"``: multivariate Student-t with
-    ``dof`` degrees of freedom, ``z / sqrt(chi2_dof / dof)`` with one chi-square
-    per vector, scaled by ``sqrt((dof - 2)/dof)`` so its covariance is the
-    identity (heavy tails, same second moments).
-    """
-    z = torch.randn(shape, generator=generator, dtype=dtype, device=device)
-    if noise == "gaussian":
-        return z
-    g = torch.randn(tuple(shape[:-1]) + (dof,), generator=generator, dtype=dtype, device=device)
-    chi2 = (g * g).sum(-1, keepdim=True)
-    return z * torch.sqrt((dof - 2) / chi2)
-
-
-def simulate(lqr, gains, n_rollouts, horizon, generator, explore=0.0, noise="gaussian", dof=5,
-             record=False, repeat=1, x0=None, w=None):
-    """Core batched simulation (no validation of the gains; see :func:`rollout`).
+def run_policy(env, gains, n_rollouts, horizon, generator, explore=0.0, record=False, replicas=1):
+    """Core batched rollout on an environment (no validation; see :func:`rollout`).
 
     Parameters
     ----------
-    gains : torch.Tensor, shape (m, n) or (repeat * N, m, n)
+    env : environment
+        Anything with ``reset`` / ``step`` (see :mod:`lqrlib.sampling.environment`).
+    gains : torch.Tensor, shape (m, n) or (replicas * N, m, n)
         One gain for all, or one gain per rollout.
-    repeat : int
-        Draw the noises for ``N = n_rollouts`` trajectories and reuse them
-        ``repeat`` times (common random numbers: rollout ``i + k N`` sees the
-        noise of rollout ``i``); the batch has ``repeat * N`` rollouts.
-    x0, w : torch.Tensor, optional
-        Given initial states ``(N, n)`` and noises ``(T, N, n)`` instead of drawing
-        them (used for pathwise derivatives in K).
+    replicas : int
+        Simulator-only common random numbers: ``replicas`` blocks of
+        ``N = n_rollouts`` trajectories with the same initial states, noises
+        and exploration (``env.reset(N, generator, replicas)``).
 
     Returns
     -------
     Rollouts
+        Raises :class:`~lqrlib.NotStabilizingError` if a return is not finite.
     """
-    A, B, Q, R, gamma = lqr.A, lqr.B, lqr.Q, lqr.R, lqr.gamma
-    n, m = lqr.n, lqr.m
-    dt, dev = lqr.dtype, lqr.device
     N = n_rollouts
     per_rollout = gains.dim() == 3
-    if x0 is None:
-        x0 = _scaled(draw_noise((N, n), generator, dt, dev, noise, dof), lqr.Sigma0)
-    Lw = _factor(lqr.Sigma_w) if w is None else None
-    x = x0.repeat(repeat, 1) if repeat > 1 else x0
-    AT, BT = A.mT, B.mT
-    if not per_rollout:
-        KT = gains.mT
-    ret = torch.zeros(x.shape[0], dtype=dt, device=dev)
+    x = env.reset(N, generator, replicas) if replicas > 1 else env.reset(N, generator)
+    KT = None if per_rollout else gains.mT
+    ret = torch.zeros(x.shape[0], dtype=env.dtype, device=env.device)
     states, inputs, costs = ([x] if record else None), ([] if record else None), ([] if record else None)
     disc = 1.0
-    for t in range(horizon):
+    for _ in range(horizon):
         u = -(gains * x.unsqueeze(-2)).sum(-1) if per_rollout else -(x @ KT)
         if explore:
-            eta = torch.randn((N, m), generator=generator, dtype=dt, device=dev)
-            u = u + explore * (eta.repeat(repeat, 1) if repeat > 1 else eta)
-        c = ((x @ Q) * x).sum(-1) + ((u @ R) * u).sum(-1)
+            eta = torch.randn((N, env.m), generator=generator, dtype=env.dtype, device=env.device)
+            u = u + explore * (eta.repeat(replicas, 1) if replicas > 1 else eta)
+        x_next, c = env.step(u)
         ret = ret + disc * c
-        wt = _apply(draw_noise((N, n), generator, dt, dev, noise, dof), Lw) if w is None else w[t]
-        if repeat > 1:
-            wt = wt.repeat(repeat, 1)
-        x = torch.addmm(wt, x, AT) + u @ BT
-        disc *= gamma
+        disc *= env.gamma
         if record:
-            states.append(x)
+            states.append(x_next)
             inputs.append(u)
             costs.append(c)
+        x = x_next
+    if not bool(torch.isfinite(ret).all()):
+        raise NotStabilizingError("K is not gamma-stabilizing: the rollouts diverged (non-finite returns)")
     if record:
         return Rollouts(ret, torch.stack(states), torch.stack(inputs), torch.stack(costs), horizon)
     return Rollouts(ret, None, None, None, horizon)
 
 
-def rollout(lqr, K, n_rollouts, horizon, generator, explore=0.0, noise="gaussian", dof=5, record=False):
+def rollout(system, K, n_rollouts, horizon, generator, explore=0.0, record=False):
     """Simulate ``n_rollouts`` trajectories of the closed loop ``u = -K x`` (+ exploration).
 
     Parameters
     ----------
-    lqr : LQR
-        The system (its dtype and device are used throughout).
+    system : environment or LQR
+        An environment (see :mod:`lqrlib.sampling.environment`), or an
+        :class:`~lqrlib.LQR`, simulated with Gaussian noise by
+        :class:`~lqrlib.sampling.LQRSimulator` (for another noise law pass
+        ``LQRSimulator(lqr, noise)``).
     K : array_like, shape (m, n) or vec(K)
-        A gamma-stabilizing gain.
+        The gain (gamma-stabilizing: checked with the model when ``system``
+        is an LQR, from the data otherwise).
     n_rollouts : int
         Number of trajectories, positive.
     horizon : int
@@ -186,10 +143,6 @@ def rollout(lqr, K, n_rollouts, horizon, generator, explore=0.0, noise="gaussian
         Source of randomness (an int seeds a new generator on the system's device).
     explore : float
         Standard deviation ``sigma_u`` of Gaussian exploration added to the input (0: none).
-    noise : {"gaussian", "student-t"}
-        Law of ``x0`` and ``w`` (both with the covariances of ``lqr``).
-    dof : int
-        Degrees of freedom of the Student-t law, at least 3.
     record : bool
         Keep states, inputs and stage costs (memory ``O(N T n)``).
 
@@ -201,18 +154,16 @@ def rollout(lqr, K, n_rollouts, horizon, generator, explore=0.0, noise="gaussian
     ------
     LQRInputError
         For a non-stabilizing ``K`` (:class:`~lqrlib.NotStabilizingError`),
-        ``n_rollouts`` or ``horizon`` not a positive int, ``explore < 0``, an
-        unknown noise law.
+        ``n_rollouts`` or ``horizon`` not a positive int, ``explore < 0``.
     """
-    K = check_gain(lqr, K)
+    env, K = env_gain(system, K)
     if K.dim() != 2:
         raise LQRInputError(f"K must be one (m, n) gain, got shape {tuple(K.shape)}")
     n_rollouts = check_count(n_rollouts, "n_rollouts")
     horizon = check_horizon(horizon)
     explore = check_positive_float(explore, "explore", allow_zero=True)
-    noise, dof = check_noise(noise, dof)
-    gen = as_generator(generator, lqr.device)
-    return simulate(lqr, K, n_rollouts, horizon, gen, explore, noise, dof, record)
+    gen = as_generator(generator, env.device)
+    return run_policy(env, K, n_rollouts, horizon, gen, explore, record)
 
 
 def _covariance_at(lqr, Acl, horizon):

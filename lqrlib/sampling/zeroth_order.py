@@ -9,9 +9,11 @@ With ``U`` uniform on the sphere of radius ``r`` in ``R^d`` (``d = m n``) and
                   = \\frac{d}{2 r^2}\\, \\mathbb{E}_U [(J(K + U) - J(K - U))\\, U]
 
 (Flaxman et al. 2005; Fazel et al. 2018 for the LQR; the two-point form is
-Malik et al. 2019). Each ``J`` is replaced by one truncated rollout; the
-two-point form uses the same initial state and noises for ``K + U`` and
-``K - U`` (common random numbers), which removes most of the variance.
+Malik et al. 2019). Each ``J`` is replaced by one truncated rollout. On a real
+system the rollouts at ``K + U`` and ``K - U`` have independent initial
+states and noises (the default). A simulator can replay the same initial
+state and noise sequence for both (``common_random_numbers=True``, a
+simulator-only option), which cancels most of the variance.
 
 Bias: ``E[estimate] = grad J_{r,T}``, the smoothed gradient of the truncated
 cost. Smoothing bias ``grad J_r - grad J = E_V[grad J(K+V) - grad J(K) - H V]``
@@ -23,9 +25,11 @@ from __future__ import annotations
 
 import torch
 
+from ..errors import LQRInputError
 from ..linalg import unvec
-from ._common import Estimate, as_generator, check_count, check_gain, check_horizon, check_noise, check_radius
-from .rollouts import simulate
+from ._common import Estimate, check_count, check_horizon, check_radius, env_gain
+from .environment import as_generator
+from .rollouts import run_policy
 
 __all__ = ["zeroth_order_gradient", "sphere_directions"]
 
@@ -36,13 +40,14 @@ def sphere_directions(count, d, radius, generator, dtype=torch.float64, device="
     return radius * U / torch.linalg.vector_norm(U, dim=-1, keepdim=True)
 
 
-def zeroth_order_gradient(lqr, K, n_directions, radius, horizon, generator, two_point=True,
-                          noise="gaussian", dof=5):
+def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, two_point=True,
+                          common_random_numbers=False):
     """Estimate ``grad J(K)`` (Eq 16, as vec) from rollouts at randomly perturbed gains.
 
     Parameters
     ----------
-    lqr : LQR
+    system : environment or LQR
+        Seen only through returns (see :mod:`lqrlib.sampling.environment`).
     K : array_like, shape (m, n), or torch.Tensor (S, m, n)
         A gamma-stabilizing gain, or a batch of ``S`` gains estimated
         independently in one batched simulation. The perturbed gains
@@ -53,13 +58,16 @@ def zeroth_order_gradient(lqr, K, n_directions, radius, horizon, generator, two_
     radius : float
         Smoothing radius ``r > 0``.
     horizon : int
-        Rollout length ``T``.
+        Rollout length ``tau``.
     generator : torch.Generator or int
     two_point : bool
         Two-point (``J(K+U) - J(K-U)``, two rollouts per direction) or one-point
         (``J(K+U)``, one rollout per direction) smoothing.
-    noise, dof
-        Noise law (see :func:`lqrlib.sampling.rollout`).
+    common_random_numbers : bool
+        Simulator only: the rollouts at ``K + U`` and ``K - U`` replay the
+        same initial state and noises (needs an environment whose ``reset``
+        takes ``replicas``, such as :class:`~lqrlib.sampling.LQRSimulator`).
+        Default False: independent rollouts, as on a real system.
 
     Returns
     -------
@@ -71,30 +79,40 @@ def zeroth_order_gradient(lqr, K, n_directions, radius, horizon, generator, two_
     ------
     LQRInputError
         Non-stabilizing ``K``, ``n_directions`` or ``horizon`` not positive
-        ints, ``radius <= 0``.
+        ints, ``radius <= 0``, common random numbers on an environment that
+        cannot replay.
     """
-    K = check_gain(lqr, K)
+    env, K = env_gain(system, K)
     n_directions = check_count(n_directions, "n_directions")
     radius = check_radius(radius)
     horizon = check_horizon(horizon)
-    noise, dof = check_noise(noise, dof)
-    gen = as_generator(generator, lqr.device)
+    crn = bool(common_random_numbers)
+    if crn and not two_point:
+        raise LQRInputError("common_random_numbers needs two_point=True")
+    gen = as_generator(generator, env.device)
     batched = K.dim() == 3
     Ks = K if batched else K[None]
     S, m, n = Ks.shape
     d = m * n
-    U = sphere_directions(S * n_directions, d, radius, gen, lqr.dtype, lqr.device)
+    U = sphere_directions(S * n_directions, d, radius, gen, env.dtype, env.device)
     Um = unvec(U, m, n).reshape(S, n_directions, m, n)
     plus = (Ks[:, None] + Um).reshape(-1, m, n)
     N = S * n_directions
     if two_point:
         minus = (Ks[:, None] - Um).reshape(-1, m, n)
-        r = simulate(lqr, torch.cat([plus, minus]), N, horizon, gen, noise=noise, dof=dof, repeat=2)
+        gains = torch.cat([plus, minus])
+        if crn:
+            try:
+                r = run_policy(env, gains, N, horizon, gen, replicas=2)
+            except TypeError as exc:
+                raise LQRInputError("common_random_numbers needs a simulator whose reset takes replicas") from exc
+        else:
+            r = run_policy(env, gains, 2 * N, horizon, gen)
         diff = (r.returns[:N] - r.returns[N:]).reshape(S, n_directions, 1)
         g = d / (2 * radius**2) * (diff * U.reshape(S, n_directions, d)).mean(1)
         rollouts = 2 * N
     else:
-        r = simulate(lqr, plus, N, horizon, gen, noise=noise, dof=dof)
+        r = run_policy(env, plus, N, horizon, gen)
         J = r.returns.reshape(S, n_directions, 1)
         g = d / radius**2 * (J * U.reshape(S, n_directions, d)).mean(1)
         rollouts = N

@@ -21,13 +21,16 @@ def double_integrator(gamma=0.9, r=1.0, sigma0=1.0, sigma_w=1e-2):
 
     the model of Recht (2019), "A tour of reinforcement learning: the view
     from continuous control", and of its public LQR notebook (position,
-    velocity; the input is a force). Recht uses a horizon of 10 steps, one
-    initial state ``x0 = (-1, 0)`` and process noise of variance ``1e-2``.
-    The discounted setting of this book needs a random initial state and a
-    discount instead; our choices are ``gamma = 0.9`` (an effective horizon
-    ``1/(1-gamma) = 10``, Recht's), ``Sigma0 = sigma0 I`` with
-    ``sigma0 = 1`` (so ``x0 = (-1, 0)`` is a typical initial state), and
-    ``Sigma_w = sigma_w I`` with Recht's ``sigma_w = 1e-2``.
+    velocity; the input is a force). Recht uses an undiscounted horizon of 10
+    steps, one initial state ``x0 = (-1, 0)`` and process noise
+    ``1e-2 * randn``, i.e. covariance ``1e-4 I`` (his setting is run as it is
+    by :func:`lqrlib.sampling.recht_anchor`). The discounted setting of this
+    book needs a random initial state and a discount instead; our choices are
+    ``gamma = 0.9`` (an effective horizon ``1/(1-gamma) = 10``, Recht's),
+    ``Sigma0 = sigma0 I`` with ``sigma0 = 1`` (so ``x0 = (-1, 0)`` is a
+    typical initial state), and ``Sigma_w = sigma_w I`` with the chapter's
+    default ``sigma_w = 1e-2``, 100 times Recht's ``1e-4`` (pass
+    ``sigma_w=1e-4`` for his noise level).
 
     The problem is well posed: ``(A, B)`` is controllable and
     ``(Q^{1/2}, A) = ([1, 0], A)`` is observable (position is measured
@@ -46,7 +49,8 @@ def double_integrator(gamma=0.9, r=1.0, sigma0=1.0, sigma_w=1e-2):
         Input weight, positive.
     sigma0, sigma_w : float
         Variances of the initial state and of the process noise (multiples
-        of the identity), non-negative.
+        of the identity), non-negative; ``sigma_w = 1e-4`` is Recht's
+        ``1e-2 * randn``.
 
     Returns
     -------

@@ -207,6 +207,13 @@ def _referee(lqr):
     return J_star, rel_error
 
 
+def _zo_or_nan(env, K, directions, radius, horizon, gen, crn):
+    try:
+        return zeroth_order_gradient(env, K, directions, radius, horizon, gen, common_random_numbers=crn).value
+    except LQRInputError:
+        return torch.full((K.numel(),), math.nan, dtype=K.dtype, device=K.device)
+
+
 def _zeroth_order(env, rel_error, K0, seeds, horizon, max_rollouts, directions, radius, step, crn, seed0):
     gen = torch.Generator(device=env.device).manual_seed(seed0)
     Ks = K0.expand(seeds, -1, -1).clone()
@@ -217,7 +224,10 @@ def _zeroth_order(env, rel_error, K0, seeds, horizon, max_rollouts, directions, 
     m, n = K0.shape
     while used + per_iter <= max_rollouts and alive.any():
         idx = np.nonzero(alive)[0]
-        g = zeroth_order_gradient(env, Ks[idx], directions, radius, horizon, gen, common_random_numbers=crn).value
+        try:
+            g = zeroth_order_gradient(env, Ks[idx], directions, radius, horizon, gen, common_random_numbers=crn).value
+        except LQRInputError:  # some seed's rollouts diverged: estimate seed by seed, a diverged seed gets nan
+            g = torch.stack([_zo_or_nan(env, Ks[s], directions, radius, horizon, gen, crn) for s in idx])
         Ks[idx] = Ks[idx] - step * unvec(g, m, n)
         used += per_iter
         for s in idx:

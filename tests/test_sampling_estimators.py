@@ -1,4 +1,4 @@
-"""Tests of lqrlib.sampling against the closed forms of lqrlib.lqr.
+"""Tests of the lqrlib.sampling estimators against the closed forms of lqrlib.lqr.
 
 Rate tests: over fixed seeds, the median error at 64 N must be at most 0.4
 times the median error at N for an O(N^-1/2) estimator. The theory predicts
@@ -21,6 +21,7 @@ import torch
 from lqrlib import LQR, LQRInputError, NotStabilizingError, systems
 from lqrlib import sampling as S
 from lqrlib.linalg import vec
+from lqrlib.sampling._common import discounted_radius
 
 SEEDS = range(12)
 
@@ -51,7 +52,7 @@ def test_double_integrator_is_well_posed(di):
     assert torch.equal(di.B, torch.tensor([[0.0], [1.0]], dtype=torch.float64))
     assert di.gamma == 0.9
     K0 = torch.zeros(1, 2, dtype=torch.float64)
-    assert di.spectral_radius(K0) == pytest.approx(math.sqrt(0.9))
+    assert discounted_radius(di, K0) == pytest.approx(math.sqrt(0.9))
     K = di.optimal_gain()
     assert di.is_stabilizing(K)
     assert float(torch.linalg.norm(di.grad(K))) < 1e-10 * float(torch.linalg.norm(di.grad(K0)))
@@ -60,6 +61,11 @@ def test_double_integrator_is_well_posed(di):
         systems.double_integrator(gamma=1.0)
     with pytest.raises(LQRInputError, match="r must be positive"):
         systems.double_integrator(r=0.0)
+    # Recht's noise, 1e-2 * randn, is covariance 1e-4 I; the chapter's default is 100 times that
+    torch.testing.assert_close(di.Sigma_w, 1e-2 * torch.eye(2, dtype=torch.float64))
+    recht = systems.double_integrator(sigma_w=1e-4)
+    torch.testing.assert_close(recht.Sigma_w, 1e-4 * torch.eye(2, dtype=torch.float64))
+    torch.testing.assert_close(recht.optimal_gain(), di.optimal_gain(), rtol=1e-9, atol=0)  # noise leaves K* alone
 
 
 # -- rollouts and truncation ---------------------------------------------------
@@ -106,7 +112,7 @@ def test_mean_return_is_the_truncated_cost(di, K_di):
 
 def test_student_t_noise_has_the_same_covariance_and_heavier_tails():
     g = torch.Generator().manual_seed(0)
-    z = S.draw_noise((200000, 2), g, torch.float64, "cpu", "student-t", 5)
+    z = S.Noise("student-t", 5).draw((200000, 2), g, torch.float64, "cpu")
     torch.testing.assert_close(z.mT @ z / z.shape[0], torch.eye(2, dtype=torch.float64), atol=0.05, rtol=0)
     kurt = float((z[:, 0] ** 4).mean())
     assert kurt > 4.0  # Gaussian: 3; Student-t with 5 dof: 9 (heavy tails converge slowly)
@@ -146,7 +152,7 @@ def test_zeroth_order_counts_and_batches(di, K_di):
     e1 = S.zeroth_order_gradient(di, K_di, 10, 0.1, 7, 0, two_point=False)
     assert (e1.rollouts, e1.transitions) == (10, 70)
     Ks = torch.stack([K_di, 0.5 * K_di])
-    eb = S.zeroth_order_gradient(di, Ks, 3000, 0.02, 80, 1)
+    eb = S.zeroth_order_gradient(di, Ks, 3000, 0.02, 80, 1, common_random_numbers=True)
     assert eb.value.shape == (2, 2) and eb.rollouts == 12000
     for k, gk in zip(Ks, eb.value):
         assert rel(gk, di.grad(k)) < 0.1
@@ -175,8 +181,9 @@ def test_lstdq_is_exact_without_noise(system, di, random_lqr, stabilizing_gain):
     assert rel(q.E, pt.E) < 1e-8
     assert rel(q.P, pt.P) < 1e-8
     assert abs(float(q.q0)) < 1e-8 * float(torch.linalg.norm(pt.P))
-    torch.testing.assert_close(S.gauss_newton_direction(q), torch.linalg.solve(pt.G, pt.E), rtol=1e-7, atol=0)
-    torch.testing.assert_close(S.natural_direction(q), lqr.natural_direction(K), rtol=1e-7, atol=1e-9)
+    # descent directions, added (K + a D): -G^{-1} E and -2 E
+    torch.testing.assert_close(S.gauss_newton_direction(q), -torch.linalg.solve(pt.G, pt.E), rtol=1e-7, atol=0)
+    torch.testing.assert_close(S.natural_direction(q), -2 * pt.E, rtol=1e-7, atol=1e-9)
 
 
 def test_lstdq_off_policy_target_gain(di, K_di):
@@ -217,10 +224,12 @@ def test_sampled_hessian_error_falls_and_it_holds_lambda(di, K_di):
 
 def test_newton_direction_converges(di, K_di):
     pt = di.at(K_di)
-    D = torch.linalg.solve(pt.hessian, pt.grad)
+    D = -torch.linalg.solve(pt.hessian, pt.grad)
     est = S.newton_direction(di, K_di, 4000, 80, 0, explore=1.0)
     assert est.value.shape == (1, 2) and not est.extra["fallback"]
     assert rel(vec(est.value), D) < 0.1
+    # a descent direction: <grad, D> < 0
+    assert float(pt.grad @ vec(est.value)) < 0
     assert (est.rollouts, est.transitions) == (4000, 320000)
 
 
@@ -241,7 +250,7 @@ def test_identification_exact_without_noise_and_rate(di, K_di):
 
 def test_nominal_gain_approaches_k_star(di, K_di):
     K_star = di.optimal_gain()
-    est = S.nominal_gain(di, S.collect_transitions(di, K_di, 20, 20, 0, 1.0))
+    est = S.nominal_gain(S.collect_transitions(di, K_di, 20, 20, 0, 1.0), di.Q, di.R, di.gamma)
     assert rel(est.value, K_star) < 1e-2
     assert (est.rollouts, est.transitions) == (20, 400)
     torch.testing.assert_close(est.extra["A"], di.A, rtol=0, atol=0.05)
@@ -271,47 +280,23 @@ def test_bad_input_raises(di, K_di):
     with pytest.raises(LQRInputError, match="explore must be positive"):
         S.collect_transitions(di, K_di, 10, 5, 0, explore=0.0)
     with pytest.raises(LQRInputError, match="noise must be one of"):
-        S.rollout(di, K_di, 10, 5, 0, noise="cauchy")
+        S.LQRSimulator(di, "cauchy")
     with pytest.raises(LQRInputError, match="dof must be an integer >= 3"):
-        S.rollout(di, K_di, 10, 5, 0, noise="student-t", dof=2)
+        S.Noise("student-t", dof=2)
+    with pytest.raises(LQRInputError, match="system must be an LQR or an environment"):
+        S.rollout(object(), K_di, 10, 5, 0)
+    with pytest.raises(LQRInputError, match=r"K must have shape \(1, 2\)"):
+        S.rollout(S.LQRSimulator(di), torch.zeros(2, 2, dtype=torch.float64), 10, 5, 0)
+    with pytest.raises(NotStabilizingError, match="diverged"):
+        S.rollout(S.LQRSimulator(di), torch.tensor([[0.0, -1e3]], dtype=torch.float64), 10, 200, 0)
     with pytest.raises(LQRInputError, match="generator must be"):
         S.rollout(di, K_di, 10, 5, "seed")
     with pytest.raises(LQRInputError, match="transitions must number at least"):
         S.q_function(di, K_di, 1, 3, 0, explore=1.0)
-    with pytest.raises(LQRInputError, match="n_rollouts must be at least 2"):
-        S.sampled_hessian(di, K_di, 1, 5, 0, explore=1.0)
     with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
         S.truncation_bias(di, unstable, 5)
-    with pytest.raises(LQRInputError, match="methods must be"):
-        S.sample_efficiency(di, K_di, methods=("adam",))
-
-
-# -- the experiment protocol -------------------------------------------------------------------
-
-
-def test_sample_efficiency_protocol_tiny(di):
-    K0 = torch.tensor([[0.1, 0.5]], dtype=torch.float64)
-    res = S.sample_efficiency(di, K0, seeds=2, horizon=20, max_rollouts=64, directions=4, zo_step=0.05)
-    assert set(res.traces) == set(S.METHODS)
-    assert res.start_error == pytest.approx(float((di.cost(K0) - res.J_star) / res.J_star))
-    budgets = [1, 8, 64]
-    for name, tr in res.traces.items():
-        assert len(tr.rollouts) == 2
-        for r, e in zip(tr.rollouts, tr.errors):
-            assert r[0] == 0 and np.all(np.diff(r) > 0) and r[-1] <= 64
-            assert np.all((e >= -1e-12) | np.isinf(e))
-        share = tr.stable_share(budgets)
-        assert np.all((share >= 0) & (share <= 1))
-        reach = [tr.reached(eps) for eps in (1e-1, 1e-2, 1e-4)]
-        assert np.all(reach[0] <= reach[1]) and np.all(reach[1] <= reach[2])
-    # nominal control from 64 rollouts is far better than the start (Recht's point, tiny budget)
-    assert np.all(res.traces["nominal"].error_at([64])[:, 0] < 1e-2 * res.start_error)
-
-
-def test_fit_slope():
-    b = np.array([1.0, 10.0, 100.0])
-    assert S.fit_slope(b, 3.0 / b) == pytest.approx(-1.0)
-    assert math.isnan(S.fit_slope(b, [np.inf, np.inf, 1.0]))
+    with pytest.raises(LQRInputError, match="learners must be"):
+        S.sample_efficiency(di, K_di, learners=("adam",))
 
 
 def test_mean_return_with_correlated_noise(random_lqr, stabilizing_gain):
@@ -321,27 +306,9 @@ def test_mean_return_with_correlated_noise(random_lqr, stabilizing_gain):
     r = S.rollout(lqr, K, N, T, 2)
     se = float(r.returns.std()) / math.sqrt(N)
     assert abs(float(r.returns.mean()) - S.truncated_cost(lqr, K, T)) < 4 * se
-    r_t = S.rollout(lqr, K, N, T, 3, noise="student-t", dof=5)  # same covariances: same mean
+    r_t = S.rollout(S.LQRSimulator(lqr, S.Noise("student-t", 5)), K, N, T, 3)  # same covariances: same mean
     se_t = float(r_t.returns.std()) / math.sqrt(N)
     assert abs(float(r_t.returns.mean()) - S.truncated_cost(lqr, K, T)) < 4 * se_t
-
-
-def test_estimator_errors_and_verdict_tiny(di):
-    K = torch.tensor([[0.2, 0.8]], dtype=torch.float64)
-    errs = S.estimator_errors(di, K, [4, 64], seeds=2, horizon=20)
-    assert set(errs) == set(S.ESTIMATORS)
-    for v in errs.values():
-        assert v.shape == (2, 2) and np.all(np.isfinite(v)) and np.all(v >= 0)
-    res = S.sample_efficiency(di, torch.tensor([[0.1, 0.5]], dtype=torch.float64), seeds=2, horizon=20,
-                              max_rollouts=32, directions=4, zo_step=0.05)
-    rows = S.verdict({"di": res}, (1e-1, 1e-2))
-    assert [r["eps"] for r in rows] == [1e-1, 1e-2]
-    for r in rows:
-        need = res.rollouts_to_reach(r["eps"])
-        assert r["best_rollouts"] == min(need.values())
-        assert r["best_model_free"] in ("natural", "gauss_newton", "newton")
-    slopes = res.slopes([1, 4, 16, 32])
-    assert set(slopes) == set(S.METHODS)
 
 
 def test_estimators_respect_float32(di, K_di):

@@ -1,7 +1,9 @@
-"""Rollout throughput of lqrlib.sampling, and one zeroth-order gradient at polgrad-multinoise's size.
+"""Rollout throughput of lqrlib.sampling, one zeroth-order gradient at polgrad-multinoise's size,
+and the full sample-efficiency verdict (10 seeds) with Recht's anchor.
 
-    python bench/rollouts.py            # full run (about a minute on 2 cores)
+    python bench/rollouts.py            # throughput and one gradient (about a minute on 2 cores)
     python bench/rollouts.py --quick    # smoke run (a few seconds)
+    python bench/rollouts.py --verdict  # the chapter's verdict table at full size, 10 seeds (a few minutes)
 
 Prints
   1. state transitions per second of batched rollouts (lqrlib.sampling.rollout,
@@ -13,6 +15,10 @@ Prints
      (numpy, one rollout at a time) timed on a subset of rollouts and
      extrapolated linearly to 10^6 (said so in the output), and their ratio.
 Timings are medians of a few repeats on a shared machine: compare the ratios.
+  3. (--verdict) rollouts to relative cost errors 1e-2 and 1e-4 of every learner of
+     lqrlib.sampling.LEARNERS on the three verdict systems, 10 seeds (median, worst seed,
+     median over nominal control's median), whether every iterate of every seed was
+     stabilizing, and Recht's anchor (10 seeds). The chapter runs a smaller version.
 """
 
 from __future__ import annotations
@@ -28,11 +34,11 @@ for _p in (_ROOT, _HERE):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import numpy as np
+import torch
+from _common import median_time
 
-from _common import median_time  # noqa: E402
-from lqrlib import sampling, systems  # noqa: E402
+from lqrlib import sampling, systems
 
 HORIZON = 20
 MAX_ENTRIES = 2**24
@@ -55,7 +61,8 @@ def throughput(sizes, batches, repeats):
                 print(f"{n:>4} {N:>9} {'skipped (memory cap 2^24 entries)':>24}")
                 continue
             gen = torch.Generator().manual_seed(0)
-            t, _, _ = median_time(lambda: sampling.rollout(lqr, K, N, HORIZON, gen), repeats, warmup=0)
+            t, _, _ = median_time(lambda lqr=lqr, K=K, N=N, gen=gen: sampling.rollout(lqr, K, N, HORIZON, gen),
+                                  repeats, warmup=0)
             print(f"{n:>4} {N:>9} {t:>9.4f} {N * HORIZON / t:>14.3e}")
 
 
@@ -111,11 +118,47 @@ def zeroth_order(rollouts, loop_rollouts, repeats):
           f" {float(np.linalg.norm(g_loop - g.numpy()) / np.linalg.norm(g.numpy())):.3g}")
 
 
+def _fmt(x):
+    return "never" if not np.isfinite(x) else f"{x:.0f}"
+
+
+def verdict(seeds=10):
+    print(f"\n3. verdict: rollouts (horizon 60) to a relative cost error, {seeds} seeds; median / worst seed; "
+          "ratio = median over nominal's median")
+    out = sampling.run_verdict(seeds=seeds)
+    rows = sampling.verdict(out, (1e-2, 1e-4))
+    print(f"{'system':<34} {'learner':<20} {'1e-2 med':>8} {'worst':>7} {'ratio':>6} {'1e-4 med':>8} {'worst':>7}"
+          f" {'ratio':>6}  stabilizing")
+    for r in rows:
+        cells = []
+        for eps in (1e-2, 1e-4):
+            ratio = r["ratio"][eps]
+            cells += [_fmt(r["median"][eps]), _fmt(r["worst"][eps]), f"{ratio:.2g}" if np.isfinite(ratio) else "-"]
+        print(f"{r['system']:<34} {r['learner']:<20} {cells[0]:>8} {cells[1]:>7} {cells[2]:>6} {cells[3]:>8}"
+              f" {cells[4]:>7} {cells[5]:>6}  {'10/10' if r['stabilizing'] else 'no'}")
+    for name, res in out.items():
+        print(f"   {name}: zeroth-order steps tuned on other seeds: {res.settings['zo_steps']}")
+    a = sampling.recht_anchor(seeds=seeds)
+    print(f"\n   Recht's anchor ({seeds} seeds, undiscounted, horizon 10, x0 = (-1, 0), noise 1e-2 randn):")
+    e1 = a.median_error_at("nominal", 1)
+    print(f"   nominal control from 1 open-loop rollout: median relative error {e1:.2e}")
+    for k in ("policy_gradient", "random_search"):
+        reach = a.traces[k].reached(e1)
+        print(f"   {k}: median error at 5000 rollouts {a.median_error_at(k, 5000):.2e}, worst seed "
+              f"{np.max(a.traces[k].error_at([5000])):.2e}, unstable share {a.unstable_share_at(k, 5000):.1f}; "
+              f"rollouts to match nominal's 1-rollout error: median {_fmt(np.median(reach))}, "
+              f"{int(np.isfinite(reach).sum())} of {seeds} seeds within 5000")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="small sizes (smoke run)")
+    p.add_argument("--verdict", action="store_true", help="the full verdict table and Recht's anchor")
     a = p.parse_args(argv)
-    if a.quick:
+    torch.set_num_threads(1)
+    if a.verdict:
+        verdict()
+    elif a.quick:
         throughput((2, 48), (1000, 10000), 1)
         zeroth_order(20000, 400, 1)
     else:

@@ -31,7 +31,7 @@ def test_sample_efficiency_protocol_tiny(di, tiny):
     assert tuple(res.traces) == S.LEARNERS
     assert res.start_error == pytest.approx(float((di.cost(K0) - res.J_star) / res.J_star))
     budgets = [1, 8, 64]
-    for name, tr in res.traces.items():
+    for tr in res.traces.values():
         assert len(tr.rollouts) == 2
         for r, e in zip(tr.rollouts, tr.errors):
             assert r[0] == 0 and np.all(np.diff(r) > 0) and r[-1] <= 64

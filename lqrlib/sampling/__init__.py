@@ -31,7 +31,29 @@ the number of rollouts and state transitions it used.
 """
 
 from ._common import Estimate
+from .anchor import RechtAnchor, recht_anchor
 from .environment import GAUSSIAN, LQRSimulator, Noise, as_environment
+from .experiment import (
+    ESTIMATORS,
+    LEARNERS,
+    SampleEfficiency,
+    Trace,
+    estimator_errors,
+    fit_slope,
+    sample_efficiency,
+    ZO_STEPS,
+    run_verdict,
+    tune_zeroth_order_step,
+    verdict,
+    verdict_systems,
+)
+from .newton import (
+    hessian_from_transitions,
+    newton_direction,
+    newton_from_transitions,
+    sampled_hessian,
+)
+from .nominal import identify, nominal_gain
 from .qfunction import (
     Moments,
     QFunction,
@@ -45,29 +67,48 @@ from .qfunction import (
     natural_direction,
     q_function,
 )
-from .newton import hessian_from_transitions, newton_direction, newton_from_transitions, sampled_hessian
-from .nominal import identify, nominal_gain
 from .rollouts import Rollouts, rollout, run_policy, truncated_cost, truncation_bias
 from .zeroth_order import sphere_directions, zeroth_order_gradient
-from .experiment import (
-    ESTIMATORS,
-    LEARNERS,
-    SampleEfficiency,
-    Trace,
-    estimator_errors,
-    fit_slope,
-    sample_efficiency,
-    tune_zeroth_order_step,
-    verdict,
-)
-from .anchor import RechtAnchor, recht_anchor
 
 __all__ = [
-    "Estimate", "ESTIMATORS", "GAUSSIAN", "LEARNERS", "LQRSimulator", "Moments", "Noise", "QFunction", "RechtAnchor",
-    "Rollouts", "SampleEfficiency", "Trace", "Transitions", "as_environment", "collect_transitions",
-    "estimate_sigma", "estimated_cost", "estimator_errors", "fit_slope", "gauss_newton_direction",
-    "hessian_from_transitions", "identify", "lstd_sigma", "lstdq", "natural_direction", "newton_direction",
-    "newton_from_transitions", "nominal_gain", "q_function", "recht_anchor", "rollout", "run_policy",
-    "sample_efficiency", "sampled_hessian", "sphere_directions", "truncated_cost", "truncation_bias",
-    "tune_zeroth_order_step", "verdict", "zeroth_order_gradient",
+    "ESTIMATORS",
+    "GAUSSIAN",
+    "LEARNERS",
+    "Estimate",
+    "LQRSimulator",
+    "Moments",
+    "Noise",
+    "QFunction",
+    "RechtAnchor",
+    "Rollouts",
+    "SampleEfficiency",
+    "Trace",
+    "Transitions",
+    "as_environment",
+    "collect_transitions",
+    "estimate_sigma",
+    "estimated_cost",
+    "estimator_errors",
+    "fit_slope",
+    "gauss_newton_direction",
+    "hessian_from_transitions",
+    "identify",
+    "lstd_sigma",
+    "lstdq",
+    "natural_direction",
+    "newton_direction",
+    "newton_from_transitions",
+    "nominal_gain",
+    "q_function",
+    "recht_anchor",
+    "rollout",
+    "run_policy",
+    "sample_efficiency",
+    "sampled_hessian",
+    "sphere_directions",
+    "truncated_cost",
+    "truncation_bias",
+    "tune_zeroth_order_step",
+    "verdict",
+    "zeroth_order_gradient",
 ]

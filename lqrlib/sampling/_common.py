@@ -10,8 +10,16 @@ from .._validation import check_positive_float, check_positive_int
 from ..errors import LQRInputError, NotStabilizingError
 from .environment import as_environment, as_generator
 
-__all__ = ["Estimate", "as_generator", "as_environment", "check_gain", "env_gain", "check_count",
-           "check_horizon", "discounted_radius"]
+__all__ = [
+    "Estimate",
+    "as_environment",
+    "as_generator",
+    "check_count",
+    "check_gain",
+    "check_horizon",
+    "discounted_radius",
+    "env_gain",
+]
 
 
 @dataclass(frozen=True)

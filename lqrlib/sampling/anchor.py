@@ -40,7 +40,7 @@ from .nominal import identify
 from .qfunction import collect_transitions
 from .rollouts import run_policy
 
-__all__ = ["RechtAnchor", "recht_anchor", "recht_simulator", "recht_cost"]
+__all__ = ["RechtAnchor", "recht_anchor", "recht_cost", "recht_simulator"]
 
 A_RECHT = np.array([[1.0, 1.0], [0.0, 1.0]])
 B_RECHT = np.array([[0.0], [1.0]])
@@ -52,7 +52,7 @@ NOISE_STD = 1e-2
 
 def recht_simulator():
     """Recht's double integrator as an environment: fixed ``x0 = (-1, 0)``, noise ``1e-2 randn``, undiscounted."""
-    t = lambda a: torch.tensor(a, dtype=torch.float64)  # noqa: E731
+    t = lambda a: torch.tensor(a, dtype=torch.float64)
     # gamma of the LQR object is a placeholder (the simulator's task is undiscounted); Sigma0 is unused (fixed x0)
     lqr = LQR(t(A_RECHT), t(B_RECHT), t(Q_RECHT), t(R_RECHT), t(np.eye(2)), t(NOISE_STD**2 * np.eye(2)), 0.9)
     return LQRSimulator(lqr, x0=(-1.0, 0.0), gamma=1.0)
@@ -90,7 +90,7 @@ class RechtAnchor:
 
 
 def _adam(shape, lr, b1=0.9, b2=0.999, eps=1e-8):
-    state = dict(m=torch.zeros(shape, dtype=torch.float64), v=torch.zeros(shape, dtype=torch.float64), t=0)
+    state = {"m": torch.zeros(shape, dtype=torch.float64), "v": torch.zeros(shape, dtype=torch.float64), "t": 0}
 
     def step(g):
         state["t"] += 1
@@ -172,8 +172,8 @@ def _nominal(env, rel, seeds, max_rollouts, seed):
     return Trace(rolls, errs)
 
 
-def recht_anchor(seeds=10, max_rollouts=5000, nominal_rollouts=64, pg_batch=40, pg_sigma=0.05, pg_lr=0.05,
-                 rs_directions=20, rs_radius=0.05, rs_step=0.05, seed=0):
+def recht_anchor(seeds=10, max_rollouts=5000, nominal_rollouts=64, pg_batch=40, pg_sigma=0.05, pg_lr=0.1,
+                 rs_directions=20, rs_radius=0.02, rs_step=0.03, seed=0):
     """Run Recht's three learners on his double integrator for ``seeds`` seeds.
 
     Parameters
@@ -201,11 +201,11 @@ def recht_anchor(seeds=10, max_rollouts=5000, nominal_rollouts=64, pg_batch=40, 
         J = recht_cost(torch.as_tensor(K).detach().numpy() if isinstance(K, torch.Tensor) else K)
         return (J - J_star) / J_star
 
-    traces = dict(
-        nominal=_nominal(env, rel, seeds, nominal_rollouts, seed),
-        policy_gradient=_policy_gradient(env, rel, seeds, max_rollouts, pg_batch, pg_sigma, pg_lr, seed),
-        random_search=_random_search(env, rel, seeds, max_rollouts, rs_directions, rs_radius, rs_step, seed),
-    )
-    settings = dict(seeds=seeds, max_rollouts=max_rollouts, pg_batch=pg_batch, pg_sigma=pg_sigma, pg_lr=pg_lr,
-                    rs_directions=rs_directions, rs_radius=rs_radius, rs_step=rs_step)
+    traces = {
+        "nominal": _nominal(env, rel, seeds, nominal_rollouts, seed),
+        "policy_gradient": _policy_gradient(env, rel, seeds, max_rollouts, pg_batch, pg_sigma, pg_lr, seed),
+        "random_search": _random_search(env, rel, seeds, max_rollouts, rs_directions, rs_radius, rs_step, seed),
+    }
+    settings = {"seeds": seeds, "max_rollouts": max_rollouts, "pg_batch": pg_batch, "pg_sigma": pg_sigma, "pg_lr": pg_lr,
+                    "rs_directions": rs_directions, "rs_radius": rs_radius, "rs_step": rs_step}
     return RechtAnchor(traces, J_star, settings)

@@ -33,7 +33,7 @@ import torch
 from .._validation import check_positive_int
 from ..errors import LQRInputError
 
-__all__ = ["Noise", "LQRSimulator", "as_environment", "GAUSSIAN"]
+__all__ = ["GAUSSIAN", "LQRSimulator", "Noise", "as_environment"]
 
 LAWS = ("gaussian", "student-t")
 

@@ -22,8 +22,8 @@ a gain that is not gamma-stabilizing (that learner stops there).
   :class:`~lqrlib.sampling.Moments`, updated recursively), up to 20 steps per
   batch on the pool, each guarded: the largest ``a`` in ``1, 1/2, ..., 1/32``
   for which the estimated cost (:func:`~lqrlib.sampling.estimated_cost`, same
-  data) of ``K + a D`` is finite, its estimated value matrix positive
-  definite and the estimated cost not above that of ``K``; otherwise no step;
+  data) of ``K + a D`` is finite, positive and at most twice that of ``K``,
+  and its ``G_hat`` positive definite; otherwise no step;
 * ``"nominal"``: least-squares ``(A, B)`` and the Riccati gain, fitted after
   each batch to exactly the pooled transitions that ``"gauss_newton_reuse"``
   collected with the same seed (same rollouts, same counts).
@@ -48,12 +48,28 @@ from ._common import check_gain
 from .environment import GAUSSIAN, LQRSimulator, as_noise
 from .newton import hessian_from_transitions, newton_from_transitions
 from .nominal import identify, nominal_gain
-from .qfunction import Moments, _value, collect_transitions, gauss_newton_direction, lstdq, natural_direction
+from .qfunction import (
+    Moments,
+    _value,
+    collect_transitions,
+    gauss_newton_direction,
+    lstdq,
+    natural_direction,
+)
 from .rollouts import run_policy
 from .zeroth_order import zeroth_order_gradient
 
-__all__ = ["LEARNERS", "ESTIMATORS", "Trace", "SampleEfficiency", "sample_efficiency", "fit_slope",
-           "estimator_errors", "verdict", "tune_zeroth_order_step"]
+__all__ = [
+    "ESTIMATORS",
+    "LEARNERS",
+    "SampleEfficiency",
+    "Trace",
+    "estimator_errors",
+    "fit_slope",
+    "sample_efficiency",
+    "tune_zeroth_order_step",
+    "verdict",
+]
 
 LEARNERS = ("zeroth_order", "zeroth_order_crn", "natural", "gauss_newton", "newton",
             "gauss_newton_reuse", "newton_reuse", "nominal")
@@ -177,7 +193,7 @@ def verdict(results, eps_list=(1e-2, 1e-4), reference="nominal"):
         meds = {eps: res.rollouts_to_reach(eps) for eps in eps_list}
         worst = {eps: res.worst_to_reach(eps) for eps in eps_list}
         for k in res.traces:
-            row = dict(system=name, learner=k, stabilizing=stab[k], median={}, worst={}, ratio={})
+            row = {"system": name, "learner": k, "stabilizing": stab[k], "median": {}, "worst": {}, "ratio": {}}
             for eps in eps_list:
                 ref = meds[eps].get(reference, math.nan)
                 row["median"][eps] = meds[eps][k]
@@ -239,26 +255,34 @@ def _zeroth_order(env, rel_error, K0, seeds, horizon, max_rollouts, directions, 
     return Trace([np.array(r) for r in rolls], [np.array(e) for e in errs]), Ks
 
 
+#: The guard accepts a step whose estimated cost is finite and at most this multiple of the current one.
+#: It is not a descent test: the fixed point of pooled LSTD-Q policy iteration is not the minimizer
+#: of the estimated cost, and a descent test stalls there (measured: 39 of 104 steps refused on the pendulum).
+#: Nor does it ask for a positive definite P_hat: the pendulum's P has an eigenvalue near 1e-4 times its
+#: largest, which sampling noise makes negative; it asks for a positive J_hat and a positive definite G_hat.
+GUARD_GROWTH = 2.0
+
+
 def _estimated_cost(mo, K, gamma):
-    """``J_hat(K)`` on the moments ``mo``; inf where the estimated value matrix is not positive definite."""
+    """``J_hat(K)`` on the moments ``mo``; inf unless it is finite and positive and ``G_hat`` positive definite."""
     try:
         q = lstdq(mo, K, gamma)
     except LQRInputError:
         return math.inf
-    P = _value(q.Theta, K)
-    P = (P + P.mT) / 2
-    if not bool(torch.isfinite(P).all()) or float(torch.linalg.eigvalsh(P)[0]) <= 0:
+    G = (q.G + q.G.mT) / 2
+    if not bool(torch.isfinite(q.Theta).all()) or float(torch.linalg.eigvalsh(G)[0]) <= 0:
         return math.inf
-    return float(torch.trace(P @ mo.Sigma0) + q.q0)
+    j = float(torch.trace(_value(q.Theta, K) @ mo.Sigma0) + q.q0)
+    return j if j > 0 else math.inf
 
 
-def _guarded_step(mo, K, D, gamma, max_halvings=5):
-    """The largest a in 1, 1/2, ... keeping J_hat(K + a D) finite (P_hat > 0) and not above J_hat(K); else 0."""
+def _guarded_step(mo, K, D, gamma, max_halvings=5, growth=GUARD_GROWTH):
+    """The largest a in 1, 1/2, ... keeping J_hat(K + a D) finite (P_hat > 0) and below ``growth J_hat(K)``; else 0."""
     j0 = _estimated_cost(mo, K, gamma)
     a = 1.0
     for _ in range(max_halvings + 1):
         j = _estimated_cost(mo, K + a * D, gamma)
-        if math.isfinite(j) and (not math.isfinite(j0) or j <= j0):
+        if math.isfinite(j) and (not math.isfinite(j0) or j <= growth * j0):
             return a
         a /= 2
     return 0.0
@@ -429,8 +453,8 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners
         raise LQRInputError(f"learners must be a non-empty subset of {LEARNERS}, got {learners!r}")
     env = LQRSimulator(lqr, noise) if environment is None else environment
     J_star, rel_error = _referee(lqr)
-    q_kw = dict(horizon=horizon, max_rollouts=max_rollouts, batch0=batch0, growth=growth, explore=explore,
-                nat_step=nat_step)
+    q_kw = {"horizon": horizon, "max_rollouts": max_rollouts, "batch0": batch0, "growth": growth, "explore": explore,
+                "nat_step": nat_step}
     traces = {}
     for k in learners:
         if k.startswith("zeroth_order"):
@@ -440,7 +464,7 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners
             continue
         else:
             runs = [_q_learner(env, rel_error, k, K0, seed + s, **q_kw,
-                               **(dict(Q=lqr.Q, R=lqr.R) if k == "gauss_newton_reuse" and "nominal" in learners
+                               **({"Q": lqr.Q, "R": lqr.R} if k == "gauss_newton_reuse" and "nominal" in learners
                                   else {}))
                     for s in range(seeds)]
             traces[k] = Trace([a[0][0] for a in runs], [a[0][1] for a in runs])
@@ -451,8 +475,8 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners
                 for s in range(seeds)]
         traces["nominal"] = Trace([a[1][0] for a in runs], [a[1][1] for a in runs])
     traces = {k: traces[k] for k in learners}
-    settings = dict(explore=explore, directions=directions, radius=radius, zo_step=zo_step, batch0=batch0,
-                    growth=growth, nat_step=nat_step, noise=noise, max_rollouts=max_rollouts, zo_max_rollouts=zo_max)
+    settings = {"explore": explore, "directions": directions, "radius": radius, "zo_step": zo_step, "batch0": batch0,
+                    "growth": growth, "nat_step": nat_step, "noise": noise, "max_rollouts": max_rollouts, "zo_max_rollouts": zo_max}
     return SampleEfficiency(traces, J_star, rel_error(K0), horizon, seeds, settings)
 
 
@@ -512,4 +536,64 @@ def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.0
             out["sigma"][s, j] = rel(h.extra["Sigma"], pt.Sigma)
             out["hessian"][s, j] = rel(h.value, pt.hessian)
             out["newton"][s, j] = rel(newton_from_transitions(tr, K, lqr.gamma).value, D_true)
+    return out
+
+
+ZO_STEPS = tuple(float(10.0**k) for k in np.arange(-7.0, -0.9, 0.5))
+
+
+def verdict_systems():
+    """The chapter's three verdict systems: ``name -> dict(lqr, K0, explore, radius)``.
+
+    The double integrator with the chapter's noise (``Sigma_w = 1e-2 I``) and
+    with Recht's (``1e-4 I``), from ``K0 = [0.1, 0.5]`` (exploration 1, radius
+    0.05), and the pendulum from ``K* / 2`` (exploration 100, radius 1).
+    """
+    from .. import systems
+
+    K0 = torch.tensor([[0.1, 0.5]], dtype=torch.float64)
+    pend = systems.pendulum()
+    return {
+        "double integrator": dict(lqr=systems.double_integrator(), K0=K0, explore=1.0, radius=0.05),
+        "double integrator, Recht's noise": dict(lqr=systems.double_integrator(sigma_w=1e-4), K0=K0, explore=1.0,
+                                                 radius=0.05),
+        "pendulum": dict(lqr=pend, K0=0.5 * pend.optimal_gain(), explore=100.0, radius=1.0),
+    }
+
+
+def run_verdict(seeds=10, horizon=60, max_rollouts=4096, zo_max_rollouts=20000, learners=LEARNERS,
+                zo_steps=ZO_STEPS, tune_seeds=4, tune_rollouts=4000, seed=0, tune_seed=1000, names=None):
+    """The verdict experiment on :func:`verdict_systems`: ``name -> SampleEfficiency``.
+
+    The zeroth-order steps (one per system and per noise option) are tuned
+    by :func:`tune_zeroth_order_step` from ``zo_steps`` on ``tune_seeds`` seeds
+    seeded ``tune_seed`` (disjoint from the evaluation seeds ``seed, seed+1, ...``),
+    with ``tune_rollouts`` rollouts each, not counted in the budgets; they are
+    stored in ``settings["zo_steps"]``.
+    """
+    out = {}
+    for name, spec in verdict_systems().items():
+        if names is not None and name not in names:
+            continue
+        lqr, K0, explore, radius = spec["lqr"], spec["K0"], spec["explore"], spec["radius"]
+        steps, traces, res = {}, {}, None
+        zo = [k for k in learners if k.startswith("zeroth_order")]
+        rest = tuple(k for k in learners if k not in zo)
+        for k in zo:
+            crn = k.endswith("_crn")
+            steps[k] = tune_zeroth_order_step(lqr, K0, zo_steps, seeds=tune_seeds, horizon=horizon,
+                                              max_rollouts=tune_rollouts, radius=radius,
+                                              common_random_numbers=crn, seed=tune_seed)
+            r = sample_efficiency(lqr, K0, seeds=seeds, horizon=horizon, max_rollouts=max_rollouts, learners=(k,),
+                                  explore=explore, radius=radius, zo_step=steps[k], zo_max_rollouts=zo_max_rollouts,
+                                  seed=seed)
+            traces[k] = r.traces[k]
+            res = r
+        if rest:
+            res = sample_efficiency(lqr, K0, seeds=seeds, horizon=horizon, max_rollouts=max_rollouts, learners=rest,
+                                    explore=explore, radius=radius, zo_max_rollouts=zo_max_rollouts, seed=seed)
+            traces.update(res.traces)
+        res.traces = {k: traces[k] for k in learners}
+        res.settings = dict(res.settings, zo_steps=steps, zo_max_rollouts=zo_max_rollouts, max_rollouts=max_rollouts)
+        out[name] = res
     return out

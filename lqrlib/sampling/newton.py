@@ -45,7 +45,7 @@ from ..linalg import unvec, vec
 from ._common import Estimate, env_gain
 from .qfunction import Moments, Transitions, collect_transitions, lstd_sigma, lstdq
 
-__all__ = ["sampled_hessian", "newton_direction", "hessian_from_transitions", "newton_from_transitions"]
+__all__ = ["hessian_from_transitions", "newton_direction", "newton_from_transitions", "sampled_hessian"]
 
 
 def hessian_from_transitions(transitions, K, gamma):
@@ -80,7 +80,7 @@ def hessian_from_transitions(transitions, K, gamma):
     H = J1 + J1.mT - 2 * torch.kron(Sig, q.G)
     H = (H + H.mT) / 2
     g = vec(2 * q.E @ Sig)
-    return Estimate(H, mo.rollouts, mo.count, extra=dict(grad=g, E=q.E, G=q.G, Sigma=Sig))
+    return Estimate(H, mo.rollouts, mo.count, extra={"grad": g, "E": q.E, "G": q.G, "Sigma": Sig})
 
 
 def newton_from_transitions(transitions, K, gamma):

@@ -80,4 +80,4 @@ def nominal_gain(transitions, Q, R, gamma):
     # Sigma0 and Sigma_w do not change the optimal gain; identity and zero stand in for them
     model = LQR(A_hat, B_hat, Q, R, eye, 0 * eye, gamma)
     K = model.optimal_gain()
-    return Estimate(K, transitions.rollouts, transitions.count, extra=dict(A=A_hat, B=B_hat))
+    return Estimate(K, transitions.rollouts, transitions.count, extra={"A": A_hat, "B": B_hat})

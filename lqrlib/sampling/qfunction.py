@@ -52,8 +52,19 @@ from ._common import check_count, check_horizon, env_gain
 from .environment import as_generator
 from .rollouts import run_policy
 
-__all__ = ["Transitions", "Moments", "QFunction", "collect_transitions", "lstdq", "lstd_sigma", "estimated_cost",
-           "q_function", "estimate_sigma", "natural_direction", "gauss_newton_direction"]
+__all__ = [
+    "Moments",
+    "QFunction",
+    "Transitions",
+    "collect_transitions",
+    "estimate_sigma",
+    "estimated_cost",
+    "gauss_newton_direction",
+    "lstd_sigma",
+    "lstdq",
+    "natural_direction",
+    "q_function",
+]
 
 
 @dataclass(frozen=True)

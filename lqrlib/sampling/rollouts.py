@@ -38,7 +38,7 @@ from ..errors import LQRInputError, NotStabilizingError
 from ._common import check_count, check_gain, check_horizon, env_gain
 from .environment import as_generator
 
-__all__ = ["Rollouts", "rollout", "run_policy", "truncation_bias", "truncated_cost"]
+__all__ = ["Rollouts", "rollout", "run_policy", "truncated_cost", "truncation_bias"]
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ from ._common import Estimate, check_count, check_horizon, check_radius, env_gai
 from .environment import as_generator
 from .rollouts import run_policy
 
-__all__ = ["zeroth_order_gradient", "sphere_directions"]
+__all__ = ["sphere_directions", "zeroth_order_gradient"]
 
 
 def sphere_directions(count, d, radius, generator, dtype=torch.float64, device="cpu"):

@@ -554,10 +554,10 @@ def verdict_systems():
     K0 = torch.tensor([[0.1, 0.5]], dtype=torch.float64)
     pend = systems.pendulum()
     return {
-        "double integrator": dict(lqr=systems.double_integrator(), K0=K0, explore=1.0, radius=0.05),
-        "double integrator, Recht's noise": dict(lqr=systems.double_integrator(sigma_w=1e-4), K0=K0, explore=1.0,
-                                                 radius=0.05),
-        "pendulum": dict(lqr=pend, K0=0.5 * pend.optimal_gain(), explore=100.0, radius=1.0),
+        "double integrator": {"lqr": systems.double_integrator(), "K0": K0, "explore": 1.0, "radius": 0.05},
+        "double integrator, Recht's noise": {"lqr": systems.double_integrator(sigma_w=1e-4), "K0": K0, "explore": 1.0,
+                                                 "radius": 0.05},
+        "pendulum": {"lqr": pend, "K0": 0.5 * pend.optimal_gain(), "explore": 100.0, "radius": 1.0},
     }
 
 

@@ -11,20 +11,20 @@ step over the whole batch,
 with ``x_0 ~ Sigma0^{1/2} z``, ``w_t ~ Sigma_w^{1/2} z`` (``z`` standard
 Gaussian, or a multivariate Student-t scaled to the same covariance) and
 optional exploration ``eta_t ~ N(0, I)`` on the input. A rollout of horizon
-``T`` returns the truncated discounted return
-``J_T = sum_{t<T} gamma^t (x_t'Q x_t + u_t'R u_t)``.
+``tau`` returns the truncated discounted return
+``J_tau = sum_{t<tau} gamma^t (x_t'Q x_t + u_t'R u_t)``.
 
-Truncation bias (no exploration): since the cost-to-go from ``x_T`` is
-``x_T'P x_T + gamma/(1-gamma) tr(P Sigma_w)``,
+Truncation bias (no exploration): since the cost-to-go from ``x_tau`` is
+``x_tau'P x_tau + gamma/(1-gamma) tr(P Sigma_w)``,
 
 .. math::
 
-    J(K) - \\mathbb{E} J_T(K) = \\gamma^T \\Big(\\operatorname{tr}(P \\Sigma_T)
+    J(K) - \\mathbb{E} J_\\tau(K) = \\gamma^\\tau \\Big(\\operatorname{tr}(P \\Sigma_\\tau)
         + \\tfrac{\\gamma}{1-\\gamma} \\operatorname{tr}(P \\Sigma_w)\\Big),
-    \\qquad \\Sigma_T = \\mathbb{E}\\, x_T x_T^\\top,
+    \\qquad \\Sigma_\\tau = \\mathbb{E}\\, x_\\tau x_\\tau^\\top,
 
-``gamma^T`` times a number computed by :func:`truncation_bias` in
-``O(T n^3)`` (``Sigma_{t+1} = Acl Sigma_t Acl' + Sigma_w``, ``Sigma_0 = Sigma0``).
+``gamma^tau`` times a number computed by :func:`truncation_bias` in
+``O(tau n^3)`` (``Sigma_{t+1} = Acl Sigma_t Acl' + Sigma_w``, ``Sigma_0 = Sigma0``).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class Rollouts:
     Attributes
     ----------
     returns : torch.Tensor, shape (N,)
-        Truncated discounted returns ``J_T`` of each rollout.
+        Truncated discounted returns ``J_tau`` of each rollout.
     states : torch.Tensor or None, shape (T+1, N, n)
         States, when recorded.
     inputs : torch.Tensor or None, shape (T, N, m)
@@ -56,7 +56,7 @@ class Rollouts:
     costs : torch.Tensor or None, shape (T, N)
         Stage costs ``x'Qx + u'Ru`` (undiscounted), when recorded.
     horizon : int
-        ``T``.
+        ``tau``.
     """
 
     returns: torch.Tensor
@@ -72,7 +72,7 @@ class Rollouts:
 
     @property
     def transitions(self):
-        """Number of simulated state transitions, ``N T``."""
+        """Number of simulated state transitions, ``N tau``."""
         return self.n_rollouts * self.horizon
 
 
@@ -138,13 +138,13 @@ def rollout(system, K, n_rollouts, horizon, generator, explore=0.0, record=False
     n_rollouts : int
         Number of trajectories, positive.
     horizon : int
-        Number of steps ``T``, positive.
+        Number of steps ``tau``, positive.
     generator : torch.Generator or int
         Source of randomness (an int seeds a new generator on the system's device).
     explore : float
         Standard deviation ``sigma_u`` of Gaussian exploration added to the input (0: none).
     record : bool
-        Keep states, inputs and stage costs (memory ``O(N T n)``).
+        Keep states, inputs and stage costs (memory ``O(N tau n)``).
 
     Returns
     -------
@@ -174,7 +174,7 @@ def _covariance_at(lqr, Acl, horizon):
 
 
 def truncation_bias(lqr, K, horizon):
-    """``J(K) - E J_T(K) = gamma^T (tr(P Sigma_T) + gamma/(1-gamma) tr(P Sigma_w))`` (no exploration).
+    """``J(K) - E J_tau(K) = gamma^tau (tr(P Sigma_tau) + gamma/(1-gamma) tr(P Sigma_w))`` (no exploration).
 
     Parameters
     ----------
@@ -182,12 +182,12 @@ def truncation_bias(lqr, K, horizon):
     K : array_like
         A gamma-stabilizing gain.
     horizon : int
-        ``T``, positive.
+        ``tau``, positive.
 
     Returns
     -------
     float
-        The exact bias, a non-negative number of the form ``gamma^T c_T``.
+        The exact bias, a non-negative number of the form ``gamma^tau c_tau``.
     """
     K = check_gain(lqr, K)
     horizon = check_horizon(horizon)
@@ -199,5 +199,5 @@ def truncation_bias(lqr, K, horizon):
 
 
 def truncated_cost(lqr, K, horizon):
-    """``E J_T(K) = J(K) - truncation_bias(K, T)``: the expected truncated return."""
+    """``E J_tau(K) = J(K) - truncation_bias(K, tau)``: the expected truncated return."""
     return float(lqr.cost(check_gain(lqr, K))) - truncation_bias(lqr, K, horizon)

@@ -197,3 +197,20 @@ def test_common_random_numbers_is_a_named_option_and_cuts_the_error(di):
              for s in range(8)]
     # replaying the noise removes the variance of J(K) itself: at least 3x (measured about 10x on this system)
     assert np.median(e_ind) > 3 * np.median(e_crn)
+
+
+def test_simulator_replays_noise_only_when_asked(di):
+    env = S.LQRSimulator(di)
+    g = torch.Generator().manual_seed(3)
+    x = env.reset(4, g, replicas=2)
+    torch.testing.assert_close(x[:4], x[4:], rtol=0, atol=0)
+    x1, _ = env.step(torch.zeros(8, 1, dtype=torch.float64))
+    torch.testing.assert_close(x1[:4], x1[4:], rtol=0, atol=0)  # same noise in both blocks
+    y = env.reset(8, g)
+    assert float((y[:4] - y[4:]).abs().min()) > 0  # independent otherwise
+    with pytest.raises(LQRInputError, match=r"u must have shape \(8, 1\)"):
+        env.step(torch.zeros(3, 1, dtype=torch.float64))
+    with pytest.raises(LQRInputError, match="step called before reset"):
+        S.LQRSimulator(di).step(torch.zeros(1, 1, dtype=torch.float64))
+    with pytest.raises(LQRInputError, match="noise is a property of the environment"):
+        S.as_environment(env, noise="gaussian")

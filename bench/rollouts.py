@@ -101,7 +101,8 @@ def zeroth_order(rollouts, loop_rollouts, repeats):
 
     def batched():
         nonlocal est
-        est = sampling.zeroth_order_gradient(lqr, K, rollouts // 2, 0.05, HORIZON, gen)
+        # the loop below replays x0 and the noises for K +- U: the simulator's common random numbers
+        est = sampling.zeroth_order_gradient(lqr, K, rollouts // 2, 0.05, HORIZON, gen, common_random_numbers=True)
 
     t_b, _, _ = median_time(batched, repeats, warmup=0)
     rng = np.random.default_rng(0)
@@ -114,7 +115,7 @@ def zeroth_order(rollouts, loop_rollouts, repeats):
     print(f"   target < 10 s: {'PASS' if t_b < 10 else 'FAIL'}")
     g = lqr.grad(K)
     print(f"   relative error vs lqr.grad: batched {float(torch.linalg.norm(est.value - g) / torch.linalg.norm(g)):.3g}"
-          f" (truncation at T = {HORIZON} biases it), loop ({loop_rollouts} rollouts)"
+          f" (truncation at tau = {HORIZON} biases it), loop ({loop_rollouts} rollouts)"
           f" {float(np.linalg.norm(g_loop - g.numpy()) / np.linalg.norm(g.numpy())):.3g}")
 
 

@@ -48,6 +48,7 @@ from .shear import (
     synthetic_ground_motion,
 )
 from .slicot import SLICOT_BUILD_FILE, building, load_slicot, read_slicot, slicot_building
+from .decentralized import neighbour_pattern, output_feedback_example, story_actuator_building  # noqa: F401
 
 __all__ = [
     "BUILDING_UNITS",

@@ -45,26 +45,31 @@ import scipy.linalg
 import scipy.optimize
 import torch
 
-from ._validation import as_tensor, check_finite, check_positive_float, check_positive_int
+from ._validation import (
+    as_tensor,
+    check_finite,
+    check_positive_float,
+    check_positive_int,
+)
 from .errors import LQRInputError, NoStabilizingGainError, NotStabilizingError
 from .linalg import unvec, vec
 from .optimizers import Armijo, armijo_step, damped_solve
 
 __all__ = [
+    "POLICY_RULES",
+    "Landscape",
     "LinearPolicy",
-    "SparsityPattern",
     "OutputFeedback",
     "PolicyAt",
     "PolicyHistory",
-    "POLICY_RULES",
-    "fixed_modes",
+    "SparsityPattern",
     "check_stabilizable",
-    "classical_update",
     "classical_iteration",
-    "run",
-    "minimize",
+    "classical_update",
+    "fixed_modes",
     "landscape",
-    "Landscape",
+    "minimize",
+    "run",
 ]
 
 #: Rules of :func:`run`: directions added to theta, ``theta_next = theta + a d``.
@@ -517,7 +522,7 @@ def _check_common(grad_tol, max_iter):
 
 
 def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol=1e-8, max_iter=100,
-        damping="diagonal", armijo=Armijo()):
+        damping="diagonal", armijo=None):
     """Run one rule in ``theta`` from ``theta0`` until ``|grad| <= grad_tol |grad(theta0)|``.
 
     Parameters
@@ -546,7 +551,8 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
         Largest number of updates.
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
-    armijo : lqrlib.optimizers.Armijo
+    armijo : lqrlib.optimizers.Armijo, optional
+        Line-search parameters (the defaults of :class:`~lqrlib.optimizers.Armijo`).
 
     Returns
     -------
@@ -565,10 +571,11 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
         raise LQRInputError(f"line_search must be 'armijo' or 'fixed', got {line_search!r}")
     a0 = check_positive_float(step_size, "step_size")
     grad_tol, max_iter = _check_common(grad_tol, max_iter)
+    armijo = Armijo() if armijo is None else armijo
     t0 = time.perf_counter()
     pt = _start(lqr, policy, theta0)
     g0 = float(pt.grad.norm())
-    rec = dict(theta=[], cost=[], grad=[], step=[], evals=[], time=[])
+    rec = {"theta": [], "cost": [], "grad": [], "step": [], "evals": [], "time": []}
     evals, hvps, deltas = 1, 0, []
     converged, reason, last = False, "max_iter reached", a0
     for k in range(max_iter + 1):
@@ -617,7 +624,7 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
         rule=rule, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=np.array(rec["grad"]),
         step=np.array(rec["step"] + [math.nan] * (n - len(rec["step"]))), evaluations=np.array(rec["evals"]),
         time=np.array(rec["time"]), converged=converged, reason=reason,
-        extra=dict(hvps=hvps, damping=np.array(deltas), line_search=line_search),
+        extra={"hvps": hvps, "damping": np.array(deltas), "line_search": line_search},
     )
 
 
@@ -642,7 +649,7 @@ def classical_iteration(lqr, policy, theta0, grad_tol=1e-8, max_iter=100):
     pt = _start(lqr, policy, theta0)
     g0 = float(pt.grad.norm())
     C = policy.C.numpy()
-    rec = dict(theta=[], cost=[], grad=[], evals=[], time=[])
+    rec = {"theta": [], "cost": [], "grad": [], "evals": [], "time": []}
     converged, reason = False, "max_iter reached"
     for k in range(max_iter + 1):
         gn = float(pt.grad.norm())
@@ -714,7 +721,7 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
         count["hvp"] += 1
         return _np(point(x).hvp(torch.as_tensor(v, dtype=lqr.dtype, device=lqr.device)))
 
-    rec = dict(theta=[_np(pt0.theta)], cost=[float(pt0.cost)], grad=[g0], evals=[1], time=[time.perf_counter() - t0])
+    rec = {"theta": [_np(pt0.theta)], "cost": [float(pt0.cost)], "grad": [g0], "evals": [1], "time": [time.perf_counter() - t0]}
 
     def callback(x, *args):
         p = point(x)
@@ -724,12 +731,12 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
         rec["evals"].append(count["f"])
         rec["time"].append(time.perf_counter() - t0)
 
-    options = dict(maxiter=max_iter, gtol=grad_tol * g0)
+    options = {"maxiter": max_iter, "gtol": grad_tol * g0}
     if method == "BFGS":
         options["norm"] = 2
     if method == "Newton-CG":
-        options = dict(maxiter=max_iter, xtol=1e-30)
-    kwargs = dict(hessp=hessp) if method in ("trust-ncg", "Newton-CG") else {}
+        options = {"maxiter": max_iter, "xtol": 1e-30}
+    kwargs = {"hessp": hessp} if method in ("trust-ncg", "Newton-CG") else {}
     with np.errstate(invalid="ignore", over="ignore"):
         res = scipy.optimize.minimize(fun, _np(pt0.theta), jac=True, method=method, callback=callback,
                                       options=options, **kwargs)
@@ -740,7 +747,7 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
     return PolicyHistory(
         rule=method, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=gn,
         step=np.full(len(gn), math.nan), evaluations=np.array(rec["evals"]), time=np.array(rec["time"]),
-        converged=converged, reason=str(res.message), extra=dict(result=res, hvps=count["hvp"]),
+        converged=converged, reason=str(res.message), extra={"result": res, "hvps": count["hvp"]},
     )
 
 

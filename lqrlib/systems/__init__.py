@@ -37,6 +37,11 @@ One module per family: :mod:`~lqrlib.systems.classic` (scalar, pendulum),
 
 from ._common import zoh
 from .classic import pendulum, scalar
+from .decentralized import (  # noqa: F401
+    neighbour_pattern,
+    output_feedback_example,
+    story_actuator_building,
+)
 from .integrator import double_integrator
 from .random_family import random_system, stable_random_system
 from .shear import (
@@ -47,16 +52,21 @@ from .shear import (
     shear_building_model,
     synthetic_ground_motion,
 )
-from .slicot import SLICOT_BUILD_FILE, building, load_slicot, read_slicot, slicot_building
-from .decentralized import neighbour_pattern, output_feedback_example, story_actuator_building  # noqa: F401
+from .slicot import (
+    SLICOT_BUILD_FILE,
+    building,
+    load_slicot,
+    read_slicot,
+    slicot_building,
+)
 
 __all__ = [
     "BUILDING_UNITS",
-    "BuildingModel",
     "SLICOT_BUILD_FILE",
+    "BuildingModel",
     "building",
-    "ground_input_matrix",
     "double_integrator",
+    "ground_input_matrix",
     "load_slicot",
     "pendulum",
     "random_system",

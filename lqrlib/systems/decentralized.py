@@ -9,7 +9,7 @@ from ..errors import LQRInputError
 from ._common import _make_lqr, zoh
 from .shear import shear_building, shear_building_model
 
-__all__ = ["story_actuator_building", "neighbour_pattern", "output_feedback_example"]
+__all__ = ["neighbour_pattern", "output_feedback_example", "story_actuator_building"]
 
 
 def story_actuator_building(n_stories=6, r=1.0, **kwargs):
@@ -68,15 +68,17 @@ def neighbour_pattern(n_stories, reach=1):
     return np.hstack([near, near])
 
 
-def output_feedback_example(gamma=0.9):
+def output_feedback_example(gamma=0.8):
     """A three-state, one-input, two-output plant whose static output feedback has two parameters.
 
     ``x+ = A x + B u + w``, ``y = C x``, ``u = -F y`` with ``F = (f1, f2)``;
     ``Q = I``, ``R = 1``, ``Sigma0 = I``, ``Sigma_w = 0``. The open loop is
-    unstable, and with ``gamma = 0.9`` the gamma-stabilizing set of ``F`` has two
-    components, each with its own local minimum: a case where a Riccati
-    equation does not apply and a local method finds different answers from
-    different starts (see the chapter "Beyond state feedback").
+    unstable. With the default ``gamma = 0.8`` the gamma-stabilizing set of ``F``
+    is connected and holds two local minima with a saddle between them, in a
+    region where the Hessian is indefinite; with ``gamma = 0.9`` the set splits
+    into two components, one minimum in each. No Riccati equation applies, and
+    a local method finds different answers from different starts (see the
+    chapter "Beyond state feedback").
 
     Returns
     -------

@@ -73,7 +73,7 @@ __all__ = [
 ]
 
 #: Rules of :func:`run`: directions added to theta, ``theta_next = theta + a d``.
-POLICY_RULES = ("gradient", "gauss_newton", "newton", "newton_cg")
+POLICY_RULES = ("gradient", "gauss_newton", "newton", "newton_cg", "newton_gn")
 
 
 def _check_lqr(lqr):
@@ -501,6 +501,27 @@ def _truncated_cg(hvp, g, max_iter):
     return d, max_iter
 
 
+def _better_unit_step(lqr, policy, pt, d_newton, d_gn, c):
+    """Of the unit Newton and Gauss-Newton steps, the one with the lower cost that passes Armijo.
+
+    Returns ``(d, None)`` with the Gauss-Newton direction (for a line search)
+    when neither unit step is stabilizing and sufficiently decreasing, else
+    ``(d, (name, point))``. Decided on the cost-difference identity.
+    """
+    best = None
+    for name, d in (("newton", d_newton), ("gauss_newton", d_gn)):
+        slope = float(pt.grad @ d)
+        new = _at_or_none(policy, lqr, pt.theta + d) if slope < 0 else None
+        if new is None:
+            continue
+        diff = float(pt.cost_difference(new))
+        if diff <= c * slope and (best is None or diff < best[0]):
+            best = (diff, d, name, new)
+    if best is None:
+        return d_gn, None
+    return best[1], (best[2], best[3])
+
+
 def _at_or_none(policy, lqr, theta):
     try:
         return policy.at(lqr, theta)
@@ -531,13 +552,18 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
     policy : LinearPolicy
     theta0 : array_like, shape (p,)
         Start; ``K(theta0)`` must be gamma-stabilizing.
-    rule : {"gradient", "gauss_newton", "newton", "newton_cg"}
+    rule : {"gradient", "gauss_newton", "newton", "newton_cg", "newton_gn"}
         Direction ``d`` (added: ``theta + a d``): ``-grad``; ``-H_theta^{-1} grad``
         (Gauss-Newton, for output feedback the classical iteration at unit step);
         ``-(Hess_theta + delta I)^{-1} grad`` with ``delta`` from
         :func:`lqrlib.optimizers.damped_solve` (an indefinite Hessian is damped
         until positive definite); truncated CG on ``Hess_theta d = -grad``
-        with Hessian-vector products only.
+        with Hessian-vector products only; ``newton_gn``: both unit steps,
+        damped Newton and Gauss-Newton, are tried and the one with the lower
+        cost that passes Armijo is taken (Gauss-Newton with Armijo
+        backtracking if neither does): Gauss-Newton's global progress far from
+        a minimum, Newton's quadratic rate near it, for two closed-loop
+        evaluations per iteration (``line_search`` is used only for the fallback).
     line_search : {"armijo", "fixed"}
         Armijo backtracking on the cost-difference identity with the
         stabilizing guard (:func:`lqrlib.optimizers.armijo_step`), or a fixed
@@ -576,7 +602,7 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
     pt = _start(lqr, policy, theta0)
     g0 = float(pt.grad.norm())
     rec = {"theta": [], "cost": [], "grad": [], "step": [], "evals": [], "time": []}
-    evals, hvps, deltas = 1, 0, []
+    evals, hvps, deltas, picks = 1, 0, [], []
     converged, reason, last = False, "max_iter reached", a0
     for k in range(max_iter + 1):
         gn = float(pt.grad.norm())
@@ -596,9 +622,19 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
         elif rule == "newton":
             d, delta = damped_solve(pt.hessian, pt.grad, damping)
             deltas.append(delta)
-        else:
+        elif rule == "newton_cg":
             d, used = _truncated_cg(pt.hvp, pt.grad, 2 * policy.p)
             hvps += used
+        else:
+            d, delta = damped_solve(pt.hessian, pt.grad, damping)
+            deltas.append(delta)
+            d, chosen = _better_unit_step(lqr, policy, pt, d, pt.gauss_newton_direction(), armijo.c)
+            evals += 2
+            picks.append(chosen is not None and chosen[0] == "newton")
+            if chosen is not None:
+                rec["step"].append(1.0)
+                pt = chosen[1]
+                continue
         D = policy.gain(d)  # K(theta + a d) = K + a K(d): the class is linear
         if line_search == "fixed":
             new = _at_or_none(policy, lqr, pt.theta + a0 * d)
@@ -624,7 +660,8 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
         rule=rule, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=np.array(rec["grad"]),
         step=np.array(rec["step"] + [math.nan] * (n - len(rec["step"]))), evaluations=np.array(rec["evals"]),
         time=np.array(rec["time"]), converged=converged, reason=reason,
-        extra={"hvps": hvps, "damping": np.array(deltas), "line_search": line_search},
+        extra={"hvps": hvps, "damping": np.array(deltas), "line_search": line_search,
+               "newton_picked": np.array(picks, dtype=bool)},
     )
 
 

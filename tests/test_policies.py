@@ -192,7 +192,7 @@ def test_scipy_baselines_reach_the_newton_point(plant):
         h = minimize(plant, pol, theta, method, grad_tol=1e-8)
         assert h.converged, h
         assert rel(h.theta, pt.theta) < 1e-6
-    for rule in ("gradient", "gauss_newton", "newton_cg"):
+    for rule in ("gradient", "gauss_newton", "newton_cg", "newton_gn"):
         h = run(plant, pol, theta, rule, grad_tol=1e-6, max_iter=3000)
         assert h.converged, h
         assert rel(h.theta, pt.theta) < 1e-4

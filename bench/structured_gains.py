@@ -1,0 +1,167 @@
+"""Structured gains: exact Newton against Gauss-Newton (= the classical iteration), gradient,
+Newton-CG and scipy's BFGS / trust-ncg, measured side by side in one run.
+
+    python bench/structured_gains.py            # full run (about two minutes on one core)
+    python bench/structured_gains.py --quick    # smoke run (< 30 s)
+
+Two problems (lqrlib.systems):
+  building  story_actuator_building(N) (a shear building with one actuator per floor, n = 2N,
+            m = N), decentralized gain SparsityPattern(neighbour_pattern(N, 1)): actuator i sees
+            the drifts and drift rates of stories i-1, i, i+1;
+  example   output_feedback_example() (n = 3, m = 1, two outputs: F has two entries).
+Starts: 10 per problem, seeded; building theta0 = 0.1 N(0, I) (redrawn until gamma-stabilizing;
+K = 0 is stabilizing, the open loop is stable), example theta0 uniform in [-2, 2]^2 (redrawn
+until stabilizing). Stopping: |grad_theta J| <= tol |grad_theta J(theta0)| (tol = 1e-8; the
+Newton rows also to 1e-10 for the moonshot). Seconds: the median over --repeats runs of each
+start, then the median over starts; ratios are medians of per-start ratios to exact Newton.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import time
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_ROOT = os.path.dirname(_HERE)
+for _p in (_ROOT, _HERE):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+import numpy as np
+import torch
+from _common import machine_info, table
+
+from lqrlib import systems
+from lqrlib.policies import (
+    OutputFeedback,
+    SparsityPattern,
+    classical_iteration,
+    minimize,
+    run,
+)
+
+#: name -> (callable(lqr, pol, theta0, tol, max_iter) -> PolicyHistory)
+METHODS = {
+    "gradient": lambda l, p, t, tol, it: run(l, p, t, "gradient", grad_tol=tol, max_iter=it),
+    "Gauss-Newton (unit step)": lambda l, p, t, tol, it: run(
+        l, p, t, "gauss_newton", line_search="fixed", grad_tol=tol, max_iter=it),
+    "classical (scipy Lyapunov)": lambda l, p, t, tol, it: classical_iteration(l, p, t, grad_tol=tol, max_iter=it),
+    "Gauss-Newton (Armijo)": lambda l, p, t, tol, it: run(l, p, t, "gauss_newton", grad_tol=tol, max_iter=it),
+    "Newton (diagonal damping)": lambda l, p, t, tol, it: run(l, p, t, "newton", grad_tol=tol, max_iter=it),
+    "Newton (eigen modification)": lambda l, p, t, tol, it: run(
+        l, p, t, "newton", damping="eigen", grad_tol=tol, max_iter=it),
+    "Newton or Gauss-Newton (better unit step)": lambda l, p, t, tol, it: run(l, p, t, "newton_gn", grad_tol=tol, max_iter=it),
+    "Newton-CG (hvp)": lambda l, p, t, tol, it: run(l, p, t, "newton_cg", grad_tol=tol, max_iter=it),
+    "scipy BFGS": lambda l, p, t, tol, it: minimize(l, p, t, "BFGS", grad_tol=tol, max_iter=it),
+    "scipy trust-ncg (hvp)": lambda l, p, t, tol, it: minimize(l, p, t, "trust-ncg", grad_tol=tol, max_iter=it),
+}
+BASE = "Newton (diagonal damping)"
+HYBRID = "Newton or Gauss-Newton (better unit step)"
+
+
+def problems(n_stories, n_starts):
+    out = {}
+    lqr = systems.story_actuator_building(n_stories)
+    pol = SparsityPattern(systems.neighbour_pattern(n_stories, 1))
+    rng = np.random.default_rng(0)
+    starts = []
+    while len(starts) < n_starts:
+        t = torch.as_tensor(0.1 * rng.standard_normal(pol.p))
+        if lqr.is_stabilizing(pol.gain(t)):
+            starts.append(t)
+    out["building"] = (lqr, pol, starts)
+    lqr, C = systems.output_feedback_example()
+    pol = OutputFeedback(C, 1)
+    rng = np.random.default_rng(1)
+    starts = []
+    while len(starts) < n_starts:
+        t = torch.as_tensor(rng.uniform(-2, 2, 2))
+        if lqr.is_stabilizing(pol.gain(t)):
+            starts.append(t)
+    out["example"] = (lqr, pol, starts)
+    return out
+
+
+def tail_rate(h):
+    """Median contraction |g_{k+1}| / |g_k| over the last iterations with |g| in [1e-9, 1e-3] |g0| (linear rate)."""
+    r = h.relative_grad
+    ks = [k for k in range(len(r) - 1) if 1e-9 < r[k] < 1e-3]
+    return statistics.median(r[k + 1] / r[k] for k in ks) if ks else math.nan
+
+
+def measure(name, lqr, pol, starts, tol, max_iter, repeats):
+    fn = METHODS[name]
+    rows = []
+    for t0 in starts:
+        times, h = [], None
+        for _ in range(repeats):
+            a = time.perf_counter()
+            h = fn(lqr, pol, t0, tol, max_iter)
+            times.append(time.perf_counter() - a)
+        rows.append({"h": h, "sec": statistics.median(times)})
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="3 starts, 4 stories, 1 repeat")
+    ap.add_argument("--stories", type=int, default=6)
+    ap.add_argument("--starts", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (0: torch's default)")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.stories, args.starts, args.repeats = 4, 3, 1
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    print("\n".join(machine_info()))
+    tol = 1e-8
+    caps = {"gradient": 300 if args.quick else 3000}
+    verdict = {}
+    for prob, (lqr, pol, starts) in problems(args.stories, args.starts).items():
+        print(f"\n== {prob}: n = {lqr.n}, m = {lqr.m}, p = {pol.p} parameters, {len(starts)} starts, "
+              f"tol = {tol:g} (relative gradient), {args.repeats} repeat(s) ==")
+        res = {}
+        for name in METHODS:
+            if name.startswith("classical") and not isinstance(pol, OutputFeedback):
+                continue
+            res[name] = measure(name, lqr, pol, starts, tol, caps.get(name.split()[0], 500), args.repeats)
+        # the best stationary point found, and who reached it
+        J_best = min(r["h"].cost[-1] for rows in res.values() for r in rows if r["h"].converged)
+        base = {i: r["sec"] for i, r in enumerate(res[BASE])}
+        out = []
+        for name, rows in res.items():
+            conv = [r for r in rows if r["h"].converged]
+            same = sum(abs(r["h"].cost[-1] - J_best) <= 1e-7 * abs(J_best) for r in conv)
+            med = (lambda xs: statistics.median(xs) if xs else math.nan)
+            ratio = med([r["sec"] / base[i] for i, r in enumerate(rows) if r["h"].converged and res[BASE][i]["h"].converged])
+            out.append([name, f"{len(conv)}/{len(rows)}", f"{same}",
+                        f"{med([r['h'].iterations for r in conv]):.0f}",
+                        f"{med([r['h'].evaluations[-1] for r in conv]):.0f}",
+                        f"{med([r['sec'] for r in conv]):.3g}", f"{ratio:.2f}",
+                        f"{med([tail_rate(r['h']) for r in conv]):.2g}",
+                        f"{max(r['h'].relative_grad[-1] for r in rows):.1e}"])
+        print(table(["method", "reached", "at best J", "iterations", "evaluations", "seconds", "x Newton",
+                     "tail rate", "worst final"], out))
+        # the moonshot: Newton to 1e-10 in <= 10 iterations, and BFGS's seconds over Newton's
+        for name in (BASE, HYBRID):
+            hs = [METHODS[name](lqr, pol, t0, 1e-10, 100) for t0 in starts]
+            ok = sum(h.converged and h.iterations <= 10 for h in hs)
+            print(f"{name} to 1e-10: {sum(h.converged for h in hs)}/{len(hs)} reached it, {ok}/{len(hs)} "
+                  f"within 10 iterations (iterations {sorted(h.iterations for h in hs)})")
+            b = [r["sec"] / res[name][i]["sec"] for i, r in enumerate(res["scipy BFGS"])
+                 if r["h"].converged and res[name][i]["h"].converged]
+            verdict[(prob, name)] = (ok, len(hs), statistics.median(b) if b else math.nan)
+    print("\n== moonshot: Newton to 1e-10 in <= 10 iterations from >= 9/10 starts; faster than BFGS on the building ==")
+    for (prob, name), (ok, n, bfgs) in verdict.items():
+        print(f"{prob:9s} {name:42s} {ok}/{n} starts: {'PASS' if ok >= 0.9 * n else 'FAIL'};  "
+              f"BFGS seconds / its seconds (median over starts) = {bfgs:.2f}"
+              + (f" ({'PASS' if bfgs > 1 else 'FAIL'})" if prob == "building" else ""))
+
+
+if __name__ == "__main__":
+    main()

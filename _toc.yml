@@ -22,6 +22,7 @@ parts:
     numbered: true
     chapters:
       - file: book/sampling
+      - file: book/beyond_state_feedback
       - file: book/accuracy
   - caption: Reference
     chapters:

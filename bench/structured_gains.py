@@ -11,8 +11,8 @@ Two problems (lqrlib.systems):
   example   output_feedback_example() (n = 3, m = 1, two outputs: F has two entries).
 Starts: 10 per problem, seeded; building theta0 = 0.1 N(0, I) (redrawn until gamma-stabilizing;
 K = 0 is stabilizing, the open loop is stable), example theta0 uniform in [-2, 2]^2 (redrawn
-until stabilizing). Stopping: |grad_theta J| <= tol |grad_theta J(theta0)| (tol = 1e-8; the
-Newton rows also to 1e-10 for the moonshot). Seconds: the median over --repeats runs of each
+until stabilizing). Stopping: the relative gradient |grad_theta J| max(|theta|, 1) / J <= tol
+(lqrlib.policies.relative_gradient; tol = 1e-8; the Newton rows also to 1e-10 for the moonshot). Seconds: the median over --repeats runs of each
 start, then the median over starts; ratios are medians of per-start ratios to exact Newton.
 """
 
@@ -120,16 +120,20 @@ def main(argv=None):
         torch.set_num_threads(args.threads)
     print("\n".join(machine_info()))
     tol = 1e-8
-    caps = {"gradient": 300 if args.quick else 3000}
+    caps = {"gradient": 300 if args.quick else 2000}
     verdict = {}
     for prob, (lqr, pol, starts) in problems(args.stories, args.starts).items():
         print(f"\n== {prob}: n = {lqr.n}, m = {lqr.m}, p = {pol.p} parameters, {len(starts)} starts, "
               f"tol = {tol:g} (relative gradient), {args.repeats} repeat(s) ==")
+        print("evaluations = closed-loop evaluations (P, Sigma at a new gain; scipy: objective calls); "
+              "tail rate = median |g_k+1|/|g_k| once the relative gradient is in (1e-9, 1e-3)")
         res = {}
         for name in METHODS:
             if name.startswith("classical") and not isinstance(pol, OutputFeedback):
                 continue
-            res[name] = measure(name, lqr, pol, starts, tol, caps.get(name.split()[0], 500), args.repeats)
+            # gradient descent is slow and far from the others: timed once per start
+            reps = 1 if name == "gradient" else args.repeats
+            res[name] = measure(name, lqr, pol, starts, tol, caps.get(name.split()[0], 500), reps)
         # the best stationary point found, and who reached it
         J_best = min(r["h"].cost[-1] for rows in res.values() for r in rows if r["h"].converged)
         base = {i: r["sec"] for i, r in enumerate(res[BASE])}

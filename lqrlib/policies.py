@@ -69,6 +69,7 @@ __all__ = [
     "fixed_modes",
     "landscape",
     "minimize",
+    "relative_gradient",
     "run",
 ]
 
@@ -438,7 +439,8 @@ def classical_update(lqr, C, F):
 class PolicyHistory:
     """What one optimizer run in ``theta`` did (index 0 is the start).
 
-    ``grad_norm`` is ``|grad_theta J|_2``; ``evaluations[k]`` counts the
+    ``grad_norm`` is ``|grad_theta J|_2`` and ``relative_grad`` the stopping
+    measure of :func:`relative_gradient`; ``evaluations[k]`` counts the
     closed-loop evaluations (each one a pair of Stein solves for ``P`` and
     ``Sigma``, or one cost-and-gradient call of scipy) up to iterate ``k``;
     ``hvps[k]`` the Hessian-vector products; ``time[k]`` the wall time.
@@ -467,8 +469,9 @@ class PolicyHistory:
 
     @property
     def relative_grad(self):
-        """``|grad(theta_k)| / |grad(theta_0)|``."""
-        return self.grad_norm / self.grad_norm[0]
+        """``|grad(theta_k)| max(|theta_k|, 1) / J(theta_k)`` (see :func:`relative_gradient`)."""
+        scale = np.maximum(np.linalg.norm(self.thetas, axis=-1), 1.0)
+        return self.grad_norm * scale / np.abs(self.cost)
 
     def __repr__(self):
         return (
@@ -538,13 +541,24 @@ def _start(lqr, policy, theta0):
         raise NotStabilizingError(f"theta0 is not gamma-stabilizing: {err}") from None
 
 
+def relative_gradient(pt):
+    """The scale-free stationarity measure ``|grad_theta J| max(|theta|, 1) / J`` (Dennis and Schnabel 1983, Sec. 7.2).
+
+    The change of ``J`` relative to ``J`` per relative change of ``theta``: invariant
+    under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and independent of
+    where a run started (a start near the edge of the stabilizing set has an
+    enormous gradient, so a test relative to it would be loose there).
+    """
+    return float(pt.grad.norm()) * max(float(pt.theta.norm()), 1.0) / abs(float(pt.cost))
+
+
 def _check_common(grad_tol, max_iter):
     return check_positive_float(grad_tol, "grad_tol"), check_positive_int(max_iter, "max_iter", minimum=0)
 
 
 def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol=1e-8, max_iter=100,
         damping="diagonal", armijo=None):
-    """Run one rule in ``theta`` from ``theta0`` until ``|grad| <= grad_tol |grad(theta0)|``.
+    """Run one rule in ``theta`` from ``theta0`` until ``|grad| max(|theta|, 1) / J <= grad_tol``.
 
     Parameters
     ----------
@@ -572,7 +586,7 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
         Initial Armijo step, or the fixed step. For ``gradient`` with Armijo the
         first trial is ``2 x`` the last accepted step (starting at ``step_size``).
     grad_tol : float
-        Relative gradient tolerance.
+        Tolerance on the relative gradient :func:`relative_gradient`.
     max_iter : int
         Largest number of updates.
     damping : {"diagonal", "eigen", "none"}
@@ -600,7 +614,6 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
     armijo = Armijo() if armijo is None else armijo
     t0 = time.perf_counter()
     pt = _start(lqr, policy, theta0)
-    g0 = float(pt.grad.norm())
     rec = {"theta": [], "cost": [], "grad": [], "step": [], "evals": [], "time": []}
     evals, hvps, deltas, picks = 1, 0, [], []
     converged, reason, last = False, "max_iter reached", a0
@@ -610,8 +623,8 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
                                   time.perf_counter() - t0)):
             if key != "step":
                 rec[key].append(val)
-        if gn <= grad_tol * g0:
-            converged, reason = True, f"|grad| <= {grad_tol:g} |grad(theta0)|"
+        if relative_gradient(pt) <= grad_tol:
+            converged, reason = True, f"relative gradient <= {grad_tol:g}"
             break
         if k == max_iter:
             break
@@ -684,7 +697,6 @@ def classical_iteration(lqr, policy, theta0, grad_tol=1e-8, max_iter=100):
     grad_tol, max_iter = _check_common(grad_tol, max_iter)
     t0 = time.perf_counter()
     pt = _start(lqr, policy, theta0)
-    g0 = float(pt.grad.norm())
     C = policy.C.numpy()
     rec = {"theta": [], "cost": [], "grad": [], "evals": [], "time": []}
     converged, reason = False, "max_iter reached"
@@ -693,8 +705,8 @@ def classical_iteration(lqr, policy, theta0, grad_tol=1e-8, max_iter=100):
         for key, val in zip(rec, (pt.theta.detach().cpu().numpy(), float(pt.cost), gn, k + 1,
                                   time.perf_counter() - t0)):
             rec[key].append(val)
-        if gn <= grad_tol * g0:
-            converged, reason = True, f"|grad| <= {grad_tol:g} |grad(theta0)|"
+        if relative_gradient(pt) <= grad_tol:
+            converged, reason = True, f"relative gradient <= {grad_tol:g}"
             break
         if k == max_iter:
             break
@@ -721,9 +733,11 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
     The objective returns ``J`` and ``grad_theta J`` from one evaluation
     (``jac=True``), and ``+inf`` outside the gamma-stabilizing set (the usual
     barrier: line searches and trust regions then shrink). ``hessp`` is
-    :meth:`PolicyAt.hvp` for the methods that take it. The tolerance is the
-    same relative one as :func:`run`: ``gtol = grad_tol |grad(theta0)|``
-    (2-norm).
+    :meth:`PolicyAt.hvp` for the methods that take it. The stopping test is
+    the one of :func:`run` (:func:`relative_gradient` ``<= grad_tol``), applied
+    in the callback (which stops scipy by ``StopIteration``); scipy's own
+    ``gtol`` is set out of reach, so scipy stops earlier only by its own
+    failure tests (e.g. a line search that finds no decrease).
 
     Returns
     -------
@@ -737,6 +751,7 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
     t0 = time.perf_counter()
     pt0 = _start(lqr, policy, theta0)
     g0 = float(pt0.grad.norm())
+    done = {"converged": relative_gradient(pt0) <= grad_tol}
     cache = {}
     count = {"f": 0, "hvp": 0}
 
@@ -767,20 +782,28 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
         rec["grad"].append(float(p.grad.norm()))
         rec["evals"].append(count["f"])
         rec["time"].append(time.perf_counter() - t0)
+        if relative_gradient(p) <= grad_tol:
+            done["converged"] = True
+            raise StopIteration
 
-    options = {"maxiter": max_iter, "gtol": grad_tol * g0}
+    options = {"maxiter": max_iter, "gtol": 1e-300}
     if method == "BFGS":
         options["norm"] = 2
     if method == "Newton-CG":
         options = {"maxiter": max_iter, "xtol": 1e-30}
     kwargs = {"hessp": hessp} if method in ("trust-ncg", "Newton-CG") else {}
+    if done["converged"]:
+        options["maxiter"] = 0
     with np.errstate(invalid="ignore", over="ignore"):
         res = scipy.optimize.minimize(fun, _np(pt0.theta), jac=True, method=method, callback=callback,
                                       options=options, **kwargs)
-    if not np.array_equal(rec["theta"][-1], res.x):
-        callback(res.x)
+    if not np.array_equal(rec["theta"][-1], res.x) and point(res.x) is not None:
+        try:
+            callback(res.x)
+        except StopIteration:
+            pass
     gn = np.array(rec["grad"])
-    converged = bool(gn[-1] <= grad_tol * g0)
+    converged = bool(done["converged"])
     return PolicyHistory(
         rule=method, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=gn,
         step=np.full(len(gn), math.nan), evaluations=np.array(rec["evals"]), time=np.array(rec["time"]),

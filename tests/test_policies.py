@@ -22,6 +22,7 @@ from lqrlib.policies import (
     fixed_modes,
     landscape,
     minimize,
+    relative_gradient,
     run,
 )
 
@@ -143,9 +144,9 @@ def _newton_point(lqr, pol, theta0):
     return pol.at(lqr, torch.as_tensor(h.theta)), h
 
 
-def _check_strict_local_minimum(lqr, pol, pt, g0):
-    # first order: the gradient is at rounding level (relative to the start's)
-    assert float(pt.grad.norm()) <= 1e-10 * g0
+def _check_strict_local_minimum(lqr, pol, pt):
+    # first order: the scale-free relative gradient |grad| max(|theta|, 1) / J is at rounding level
+    assert relative_gradient(pt) <= 1e-11
     # second order: the Hessian in theta is positive definite with a margin
     lam = torch.linalg.eigvalsh(pt.hessian)
     assert float(lam[0]) > 1e-4 * float(lam[-1])
@@ -163,8 +164,8 @@ def test_newton_stationary_point_on_the_building_satisfies_both_conditions():
     lqr = systems.story_actuator_building(3)
     pol = SparsityPattern(systems.neighbour_pattern(3, 1))
     theta0 = torch.zeros(pol.p, dtype=torch.float64)  # K = 0: the open loop is stable
-    pt, h = _newton_point(lqr, pol, theta0)
-    _check_strict_local_minimum(lqr, pol, pt, h.grad_norm[0])
+    pt, _ = _newton_point(lqr, pol, theta0)
+    _check_strict_local_minimum(lqr, pol, pt)
     # the decentralized optimum is worse than K* (the structure costs something) but not by orders
     J_star = float(lqr.cost(lqr.optimal_gain()))
     assert J_star < float(pt.cost) < 2 * J_star
@@ -176,8 +177,8 @@ def test_output_feedback_example_has_a_spurious_local_minimum():
     minima = []
     for start in ([1.0, -0.5], [-0.2, -0.4]):
         theta0 = torch.tensor(start, dtype=torch.float64)
-        pt, h = _newton_point(lqr, pol, theta0)
-        _check_strict_local_minimum(lqr, pol, pt, h.grad_norm[0])
+        pt, _ = _newton_point(lqr, pol, theta0)
+        _check_strict_local_minimum(lqr, pol, pt)
         minima.append(pt)
     J = sorted(float(p.cost) for p in minima)
     assert J[1] > 1.1 * J[0]  # two different local minima, one of them spurious
@@ -232,6 +233,17 @@ def test_fixed_modes_of_a_structure_that_cannot_stabilize():
     ok = OutputFeedback([[1.0, 1.0]], 1)
     assert fixed_modes(lqr, ok).size == 0
     assert check_stabilizable(lqr, ok) is lqr
+
+
+def test_relative_gradient_is_scale_free(plant):
+    pol = _classes(plant)["pattern"]
+    theta = _stabilizing_theta(plant, pol) * 0.9
+    c = 1e4
+    scaled = LQR(plant.A, plant.B, c * plant.Q, c * plant.R, c * plant.Sigma0, c * plant.Sigma_w, plant.gamma)
+    a, b = relative_gradient(pol.at(plant, theta)), relative_gradient(pol.at(scaled, theta))
+    assert a > 0 and abs(a - b) <= 1e-12 * a
+    h = run(plant, pol, theta, "newton", grad_tol=1e-9)
+    assert h.converged and h.relative_grad[-1] <= 1e-9 < h.relative_grad[0]
 
 
 def test_bad_input(plant):

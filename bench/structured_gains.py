@@ -151,19 +151,34 @@ def main(argv=None):
                         f"{max(r['h'].relative_grad[-1] for r in rows):.1e}"])
         print(table(["method", "reached", "at best J", "iterations", "evaluations", "seconds", "x Newton",
                      "tail rate", "worst final"], out))
+        # BFGS's line search compares two rounded costs and may stop ("precision loss") before 1e-8:
+        # seconds to a looser tolerance as well, where it still resolves the decrease
+        loose = 1e-6
+        sub = {name: measure(name, lqr, pol, starts, loose, 500, args.repeats)
+               for name in (BASE, HYBRID, "Gauss-Newton (Armijo)", "scipy BFGS", "scipy trust-ncg (hvp)")}
+        bf = sub["scipy BFGS"]
+        rows2 = []
+        for name, rows in sub.items():
+            ok = [i for i, r in enumerate(rows) if r["h"].converged and bf[i]["h"].converged]
+            rows2.append([name, f"{sum(r['h'].converged for r in rows)}/{len(rows)}",
+                          f"{statistics.median(r['sec'] for r in rows if r['h'].converged):.3g}",
+                          f"{statistics.median(bf[i]['sec'] / rows[i]['sec'] for i in ok):.2f}" if ok else "nan"])
+        print(f"to relative gradient {loose:g}:")
+        print(table(["method", "reached", "seconds", "BFGS seconds / its seconds"], rows2))
+        print("BFGS stop reasons at 1e-8: " + "; ".join(sorted({r["h"].reason for r in res["scipy BFGS"]})))
         # the moonshot: Newton to 1e-10 in <= 10 iterations, and BFGS's seconds over Newton's
         for name in (BASE, HYBRID):
             hs = [METHODS[name](lqr, pol, t0, 1e-10, 100) for t0 in starts]
             ok = sum(h.converged and h.iterations <= 10 for h in hs)
             print(f"{name} to 1e-10: {sum(h.converged for h in hs)}/{len(hs)} reached it, {ok}/{len(hs)} "
                   f"within 10 iterations (iterations {sorted(h.iterations for h in hs)})")
-            b = [r["sec"] / res[name][i]["sec"] for i, r in enumerate(res["scipy BFGS"])
-                 if r["h"].converged and res[name][i]["h"].converged]
+            b = [r["sec"] / sub[name][i]["sec"] for i, r in enumerate(sub["scipy BFGS"])
+                 if r["h"].converged and sub[name][i]["h"].converged]
             verdict[(prob, name)] = (ok, len(hs), statistics.median(b) if b else math.nan)
     print("\n== moonshot: Newton to 1e-10 in <= 10 iterations from >= 9/10 starts; faster than BFGS on the building ==")
     for (prob, name), (ok, n, bfgs) in verdict.items():
         print(f"{prob:9s} {name:42s} {ok}/{n} starts: {'PASS' if ok >= 0.9 * n else 'FAIL'};  "
-              f"BFGS seconds / its seconds (median over starts) = {bfgs:.2f}"
+              f"BFGS seconds / its seconds to {1e-6:g} (median over starts) = {bfgs:.2f}"
               + (f" ({'PASS' if bfgs > 1 else 'FAIL'})" if prob == "building" else ""))
 
 

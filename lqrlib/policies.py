@@ -807,7 +807,8 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
     return PolicyHistory(
         rule=method, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=gn,
         step=np.full(len(gn), math.nan), evaluations=np.array(rec["evals"]), time=np.array(rec["time"]),
-        converged=converged, reason=str(res.message), extra={"result": res, "hvps": count["hvp"]},
+        converged=converged, reason=f"relative gradient <= {grad_tol:g}" if converged else str(res.message),
+        extra={"result": res, "hvps": count["hvp"]},
     )
 
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -51,7 +52,12 @@ from ._validation import (
     check_positive_float,
     check_positive_int,
 )
-from .errors import LQRInputError, NoStabilizingGainError, NotStabilizingError
+from .errors import (
+    IllConditionedWarning,
+    LQRInputError,
+    NoStabilizingGainError,
+    NotStabilizingError,
+)
 from .linalg import unvec, vec
 from .optimizers import Armijo, armijo_step, damped_solve
 
@@ -538,6 +544,7 @@ def _start(lqr, policy, theta0):
     try:
         return policy.at(lqr, t)
     except NotStabilizingError as err:
+        check_stabilizable(lqr, policy)  # says so if no gain of the class can stabilize
         raise NotStabilizingError(f"theta0 is not gamma-stabilizing: {err}") from None
 
 
@@ -600,8 +607,11 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
 
     Raises
     ------
+    NoStabilizingGainError
+        If ``K(theta0)`` is not gamma-stabilizing and the class has an unstable
+        fixed mode (no ``theta`` can stabilize, see :func:`check_stabilizable`).
     NotStabilizingError
-        If ``K(theta0)`` is not gamma-stabilizing.
+        If ``K(theta0)`` is not gamma-stabilizing otherwise.
     LQRInputError
         For an unknown rule or line search, or out-of-range tolerances.
     """
@@ -865,10 +875,6 @@ def landscape(lqr, policy, t1, t2):
     N = T1.size
     cost, eh, eg, gr = np.full(N, np.nan), np.full((N, 2), np.nan), np.full((N, 2), np.nan), np.full((N, 2), np.nan)
     stab = np.zeros(N, dtype=bool)
-    import warnings
-
-    from .errors import IllConditionedWarning
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IllConditionedWarning)
         for i in np.flatnonzero(rho < 1):

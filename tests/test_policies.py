@@ -233,6 +233,11 @@ def test_fixed_modes_of_a_structure_that_cannot_stabilize():
     ok = OutputFeedback([[1.0, 1.0]], 1)
     assert fixed_modes(lqr, ok).size == 0
     assert check_stabilizable(lqr, ok) is lqr
+    # an optimizer started there says which: no gain of the class, or just not this start
+    with pytest.raises(NoStabilizingGainError, match="no gain of this policy class"):
+        run(lqr, pol, torch.zeros(1), "newton")
+    with pytest.raises(NotStabilizingError, match="theta0 is not gamma-stabilizing"):
+        run(lqr, ok, torch.zeros(1), "newton")
 
 
 def test_relative_gradient_is_scale_free(plant):

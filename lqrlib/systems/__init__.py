@@ -37,11 +37,6 @@ One module per family: :mod:`~lqrlib.systems.classic` (scalar, pendulum),
 
 from ._common import zoh
 from .classic import pendulum, scalar
-from .decentralized import (  # noqa: F401
-    neighbour_pattern,
-    output_feedback_example,
-    story_actuator_building,
-)
 from .integrator import double_integrator
 from .random_family import random_system, stable_random_system
 from .shear import (
@@ -52,21 +47,16 @@ from .shear import (
     shear_building_model,
     synthetic_ground_motion,
 )
-from .slicot import (
-    SLICOT_BUILD_FILE,
-    building,
-    load_slicot,
-    read_slicot,
-    slicot_building,
-)
+from .slicot import SLICOT_BUILD_FILE, building, load_slicot, read_slicot, slicot_building
+from .decentralized import neighbour_pattern, output_feedback_example, story_actuator_building  # noqa: F401
 
 __all__ = [
     "BUILDING_UNITS",
-    "SLICOT_BUILD_FILE",
     "BuildingModel",
+    "SLICOT_BUILD_FILE",
     "building",
-    "double_integrator",
     "ground_input_matrix",
+    "double_integrator",
     "load_slicot",
     "pendulum",
     "random_system",

@@ -13,7 +13,8 @@ provides
 
 Everything in ``theta`` is a pullback of the full-gain quantity at
 ``K(theta)`` (:meth:`lqrlib.LQR.at`), so the cost is that of the structured
-``O(m^2 n^3)`` path and no ``n^2 x n^2`` matrix is formed:
+``O(m^2 n^3)`` path and, with the default structured backend, no ``n^2 x n^2``
+matrix is formed:
 
 ``grad_theta = L' grad_K``, ``H_theta = L' (2 Sigma kron G) L`` (Gauss-Newton),
 ``Hess_theta = L' (H + gamma Lambda) L`` (exact), ``Hess_theta v = L' Hess_K (L v)``.
@@ -27,10 +28,15 @@ the unit Gauss-Newton step is the classical output-feedback iteration
 the way unit-step Gauss-Newton is Hewer's policy iteration for state feedback.
 
 The optimizers (:func:`run`: gradient, Gauss-Newton, exact Newton with
-damping, Newton-CG) and the baselines (:func:`classical_iteration`, coupled
+damping, Newton-CG, and ``newton_gn``, the better of the unit Newton and
+Gauss-Newton steps) and the baselines (:func:`classical_iteration`, coupled
 Lyapunov equations solved by scipy; :func:`minimize`, ``scipy.optimize.minimize``
 BFGS / trust-ncg / Newton-CG on lqrlib's cost, gradient and Hessian-vector
-products) all run in ``theta`` and return a :class:`PolicyHistory`.
+products) all run in ``theta``, stop on the scale-free
+:func:`relative_gradient`, and return a :class:`PolicyHistory`. Line searches
+decide on the cost-difference identity (:meth:`lqrlib.PolicyPoint.cost_difference`);
+scipy's compare two rounded costs, which is why BFGS can stop with "precision
+loss" before a tight tolerance.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Structured gains: exact Newton against Gauss-Newton (= the classical iteration), gradient,
 Newton-CG and scipy's BFGS / trust-ncg, measured side by side in one run.
 
-    python bench/structured_gains.py            # full run (about two minutes on one core)
+    python bench/structured_gains.py            # full run (about 5 minutes on the loaded 2-core dev machine)
     python bench/structured_gains.py --quick    # smoke run (< 30 s)
 
 Two problems (lqrlib.systems):

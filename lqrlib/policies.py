@@ -65,6 +65,7 @@ from .errors import (
     NotStabilizingError,
 )
 from .linalg import unvec, vec
+from .lqr import LQR
 from .optimizers import Armijo, armijo_step, damped_solve
 
 __all__ = [
@@ -90,8 +91,6 @@ POLICY_RULES = ("gradient", "gauss_newton", "newton", "newton_cg", "newton_gn")
 
 
 def _check_lqr(lqr):
-    from .lqr import LQR
-
     if not isinstance(lqr, LQR):
         raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
     return lqr

@@ -23,7 +23,11 @@ The problems are
 * :func:`slicot_building`: the SLICOT ``build`` benchmark (the building the
   paper cites), shipped with the package;
 * :func:`load_slicot`: any SLICOT benchmark read from a ``.mat`` file;
-* :func:`building`: picks between the shear building and the SLICOT one.
+* :func:`building`: picks between the shear building and the SLICOT one;
+* :func:`story_actuator_building`, :func:`neighbour_pattern`: the shear
+  building with one actuator per story and a decentralized sparsity pattern;
+  :func:`output_feedback_example`: a small static-output-feedback plant
+  (the chapter "Beyond state feedback").
 
 :func:`zoh` (zero-order-hold discretization), :func:`shear_building_model`
 (the continuous building model), :func:`ground_input_matrix` (its discrete
@@ -37,6 +41,7 @@ One module per family: :mod:`~lqrlib.systems.classic` (scalar, pendulum),
 
 from ._common import zoh
 from .classic import pendulum, scalar
+from .decentralized import neighbour_pattern, output_feedback_example, story_actuator_building
 from .integrator import double_integrator
 from .random_family import random_system, stable_random_system
 from .shear import (
@@ -48,7 +53,6 @@ from .shear import (
     synthetic_ground_motion,
 )
 from .slicot import SLICOT_BUILD_FILE, building, load_slicot, read_slicot, slicot_building
-from .decentralized import neighbour_pattern, output_feedback_example, story_actuator_building  # noqa: F401
 
 __all__ = [
     "BUILDING_UNITS",
@@ -58,6 +62,8 @@ __all__ = [
     "ground_input_matrix",
     "double_integrator",
     "load_slicot",
+    "neighbour_pattern",
+    "output_feedback_example",
     "pendulum",
     "random_system",
     "read_slicot",
@@ -66,6 +72,7 @@ __all__ = [
     "shear_building_model",
     "slicot_building",
     "stable_random_system",
+    "story_actuator_building",
     "synthetic_ground_motion",
     "zoh",
 ]

@@ -9,21 +9,24 @@ parts:
       - file: book/lqr
       - file: book/gradient
       - file: book/gauss_newton
+      - file: book/scalar
       - file: book/hessian
   - caption: Reproductions
     numbered: true
     chapters:
-      - file: book/scalar
       - file: book/pendulum
       - file: book/building
       - file: book/scaling
-      - file: book/reruns
   - caption: Beyond the paper
     numbered: true
     chapters:
       - file: book/sampling
       - file: book/beyond_state_feedback
       - file: book/accuracy
+  - caption: Appendix
+    numbered: true
+    chapters:
+      - file: book/reproducing
   - caption: Reference
     chapters:
       - file: book/notation

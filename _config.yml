@@ -84,6 +84,9 @@ sphinx:
     # Bundles MathJax 3 and points mathjax_path at the local copy in
     # _static/mathjax, so math renders with no CDN.
     - sphinx-mathjax-offline
+    # Numbered exercises and collapsible solutions (gated form holds code
+    # cells: see book/_ext/README.md).
+    - sphinx_exercise
   # book/_ext/offline_html.py: drops sphinx-thebe's scripts (thebe is off),
   # whose duplicated inline `const THEBE_JS_URL` is a console error on every page.
   local_extensions:
@@ -93,6 +96,11 @@ sphinx:
       # pydata-sphinx-theme 0.17 adds a search button to a top header that
       # sphinx-book-theme does not expect; the sidebar has one already.
       navbar_persistent: []
+    # book/_static/book.css: scroll cues for wide math/code/outputs, the
+    # display-math \top fix, readable captions, light mode only (book.js).
+    html_static_path: [book/_static]
+    html_css_files: [book.css]
+    html_js_files: [book.js]
     html_context:
       # An empty default mode logs "Got invalid theme mode" on a first visit.
       default_mode: light

@@ -1,23 +1,48 @@
-"""The built book, checked as a reader sees it: every page in headless Chromium.
+"""The built book, checked as a reader sees it (issue 19).
 
-Run after ``make book`` (``make check-html`` does both). For every page of
-``_build/html`` the test loads the page at 1280 x 900 px through the Chrome
-DevTools protocol and checks that
+Run after ``make book`` (``make check-html`` does both). Every page of
+``_build/html`` gets three tests, so one bad page never hides another:
 
-* MathJax typeset every formula: pages whose source has math have typeset
-  nodes, no raw ``$$``, ``\\(`` or ``\\[`` is left in the text, and there is
-  no MathJax error node;
-* every image loaded and has alt text that is not a file name;
-* nothing was logged to the console as an error and no script threw;
-* no request left ``file://`` (the book must render offline);
-* the page fits its width: no horizontal scrolling of the whole page, and no
-  table wider than the column that holds it;
-* every internal link points to an existing file, and every ``#anchor`` to
-  an element of that page.
+``test_static[page]``  (bs4, no browser)
+    internal links and ``#anchors`` resolve; no raw TeX (``$``, ``\\(``,
+    ``\\texttt``...) or Markdown table text (``|---|``) in the HTML text; no
+    stderr output block; no raw repr in an output (``np.float64(``,
+    ``tensor(``, ``History(``, ``array(``, dicts of floats, 13+-digit floats,
+    ``nan``, ``/tmp/ipykernel`` paths, timing lines); no "0e+00" prose; no
+    visible code cell over 20 lines, no visible ``glue(``/``assert``/thread
+    setup outside solutions, no library docstring shown; exercises are
+    sphinx-exercise admonitions labelled ``ex-...`` with a (★) difficulty and
+    no code cell sits right after a solution; headings at most 3 levels.
 
-It skips, saying why, when no Chromium is installed or the book is not built;
-``.ci/run`` installs Debian's ``chromium`` first, so in CI it runs. Set
-``LQR_HTML_SCREENSHOTS=DIR`` to also save a PNG of every page.
+``test_browser[1280-page]`` and ``test_browser[390-page]``  (headless Chromium)
+    MathJax typeset everything, no error node, no raw delimiter left; no
+    display equation wider than its box at 1280 px, and at 390 px a wide one
+    must scroll (overflow-x auto) with the book's cue (book.css); equation
+    numbers never overlap their equation; no code or output block wider than
+    its box at 1280 px, and at 390 px it scrolls with the cue; solution
+    outputs are hidden until the dropdown is opened; figure text at least
+    9 px on screen (SVG: every ``<text>`` element, text kept as text; PNG:
+    must be at least 2x its displayed width, and 10-pt text at its dpi must
+    come out >= 9 px); images load and have alt text; no console error or
+    script error; no request leaves ``file://``; no sideways page scroll; no
+    table wider than its column at 1280 px; the dark-mode switch is hidden
+    and the page is light.
+
+Each test collects every problem of its page and fails once with the full
+list. The shell checks (links, console, requests, images, page width) and
+the chapter-content checks are both in these tests; ``-k static`` or
+``-k "browser and 390"`` selects.
+
+Check one or a few pages::
+
+    LQR_HTML_PAGES=pendulum,building .venv/bin/python -m pytest tests/test_html.py
+
+(names are page stems or paths relative to ``_build/html``, e.g.
+``book/lqr``). ``LQR_HTML_DIR=DIR`` checks another built tree (the defect
+injection of the closing note uses it). ``LQR_HTML_SCREENSHOTS=DIR`` saves a
+screenshot of every page at both widths. Without Chromium (or without a
+built book) the tests skip locally and FAIL under ``CI=true``. One browser
+per pytest process; with ``-n 2`` (pytest-xdist) each worker has its own.
 """
 
 from __future__ import annotations
@@ -31,16 +56,27 @@ import subprocess
 import tempfile
 import time
 import urllib.parse
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-HTML = ROOT / "_build" / "html"
-WIDTH, HEIGHT = 1280, 900
+HTML = Path(os.environ.get("LQR_HTML_DIR") or ROOT / "_build" / "html").resolve()
+WIDTHS = (1280, 390)
+HEIGHT = 900
 PAGE_TIMEOUT = 60.0
+MIN_FIGURE_TEXT_PX = 9.0
+PNG_ASSUMED_PT = 10.0     # matplotlib's default text size, for PNGs we cannot read
+MAX_VISIBLE_CELL_LINES = 20
+IN_CI = os.environ.get("CI", "").lower() == "true"
 
-websocket = pytest.importorskip("websocket", reason="websocket-client is needed to drive Chromium")
+
+def _unavailable(msg):
+    """Skip locally, fail under CI=true (CI must really look at the book)."""
+    if IN_CI:
+        pytest.fail(f"CI=true and {msg}")
+    pytest.skip(msg)
 
 
 def _chromium():
@@ -51,17 +87,195 @@ def _chromium():
     return None
 
 
-def _pages():
+_REDIRECT = re.compile(r'^\s*<meta http-equiv="Refresh" content="0; url=([^"]+)"', re.I)
+
+
+def _all_pages():
     if not (HTML / "index.html").is_file():
         return []
-    skip = {"_static", "_sources", "_images"}
-    return sorted(p for p in HTML.rglob("*.html") if not skip.intersection(p.relative_to(HTML).parts))
+    skip = {"_static", "_sources", "_images", "_modules"}
+    pages = sorted(p for p in HTML.rglob("*.html") if not skip.intersection(p.relative_to(HTML).parts))
+    wanted = [w.strip().removesuffix(".html") for w in os.environ.get("LQR_HTML_PAGES", "").split(",")
+              if w.strip()]
+    if wanted:
+        pages = [p for p in pages
+                 if any(w in (p.stem, str(p.relative_to(HTML).with_suffix(""))) for w in wanted)]
+    return pages
+
+
+def _page_ids():
+    pages = _all_pages()
+    return [str(p.relative_to(HTML).with_suffix("")) for p in pages] or ["<no built book>"]
+
+
+PAGES = _page_ids()
+
+
+def _page(name):
+    if name == "<no built book>":
+        _unavailable(f"the book is not built ({HTML / 'index.html'} is missing, or LQR_HTML_PAGES "
+                     "matched nothing): run `make book` first")
+    return HTML / f"{name}.html"
+
+
+def _is_chapter(page):
+    return page.parent.name == "book" and page.stem not in ("search", "genindex")
+
+
+# --------------------------------------------------------------------------
+# static checks (bs4)
+# --------------------------------------------------------------------------
+
+_RAW_TEX = [
+    (re.compile(r"\$"), "raw `$` (math not typeset, or a literal dollar)"),
+    (re.compile(r"\\[()\[\]]"), r"raw `\(`/`\[` delimiter"),
+    (re.compile(r"\\(texttt|textbf|emph|mathrm|frac|top|sqrt|operatorname)\b"), "raw TeX command"),
+    (re.compile(r"\|\s*:?[-\u2014\u2013]{3,}:?\s*\|"), "raw Markdown table text `|---|`"),
+]
+_RAW_OUTPUT = [
+    (re.compile(r"\bnp\.(float|int|complex|bool_|str_)\w*\("), "numpy scalar repr `np.float64(...)`"),
+    (re.compile(r"\btensor\("), "torch repr `tensor(...)`"),
+    (re.compile(r"\barray\(\["), "numpy repr `array([...])`"),
+    (re.compile(r"\b[A-Z]\w+\(\w+=[^)]{0,80}"), "dataclass/namedtuple repr `Name(field=...)`"),
+    (re.compile(r"\{['\"][^'\"]+['\"]:\s*[-+]?\d"), "dict repr"),
+    (re.compile(r"\d\.\d{12,}"), "float printed with 13+ digits"),
+    (re.compile(r"(?<![\w.])-?nan(?![\w(])", re.I), "`nan` in an output"),
+    (re.compile(r"/tmp/ipykernel|site-packages/"), "a file path from the kernel (a warning?)"),
+    (re.compile(r"\b\w*(Warning|Error)\b:"), "a warning or error message"),
+    (re.compile(r"\b\d+(\.\d+)?\s?(s|ms|sec|seconds)\b(?!\w)"), "timing chatter"),
+    (re.compile(r"\$"), "`$` in an output (TeX in a print?)"),
+]
+_PROSE = [
+    (re.compile(r"\b0(\.0+)?e[+-]?0+\b"), "a zero written as `0e+00` (say 'agree to rounding (< 1e-15)')"),
+    (re.compile(r"\d\.\d{7,}"), "a number with 8+ digits in the prose"),
+    (re.compile(r"\bnp\.float64\(|\btensor\("), "a raw repr in the prose"),
+]
+_PLUMBING = re.compile(r"^\s*(glue\(|assert\b|torch\.set_num_threads|np\.random\.seed|torch\.manual_seed)", re.M)
+_DOCSTRING = re.compile(r"^\s*(Parameters|Returns|Raises)\n\s*-{4,}", re.M)
+_DIFFICULTY = re.compile(r"\((\u2605{1,3})\)\s*\)?\s*$")
+
+
+def _text(el):
+    return el.get_text()
+
+
+def _static_problems(page):
+    from bs4 import BeautifulSoup
+
+    html = page.read_text(encoding="utf-8", errors="replace")
+    redirect = _REDIRECT.match(html[:300])
+    if redirect:
+        return [] if (page.parent / redirect.group(1)).is_file() else [
+            f"redirects to a missing page: {redirect.group(1)}"]
+    soup = BeautifulSoup(html, "html.parser")
+    bad = []
+    main = soup.find("main") or soup.body or soup
+    # --- links and anchors
+    for a in soup.find_all("a", href=True):
+        url = urllib.parse.urlsplit(a["href"])
+        if url.scheme or url.netloc:
+            continue  # external links may be shown; nothing is fetched
+        target = (page.parent / urllib.parse.unquote(url.path)).resolve() if url.path else page
+        if target.is_dir():
+            target = target / "index.html"
+        if not target.exists():
+            bad.append(f"link to a missing file: {a['href']}")
+            continue
+        frag = urllib.parse.unquote(url.fragment)
+        if frag and target.suffix == ".html":
+            ids = _ids_of(target)
+            if frag not in ids:
+                bad.append(f"link to a missing anchor: {a['href']}")
+    if not _is_chapter(page) and page.stem != "index":
+        return bad
+    # --- raw TeX / Markdown in the text (math is in span/div.math, code in pre)
+    prose = BeautifulSoup(str(main), "html.parser")
+    for el in prose.select("pre, code, script, style, .math, .cell_output, .highlight, math, "
+                           ".headerlink, .toctree-wrapper"):
+        el.decompose()
+    text = prose.get_text(" ")
+    for pat, what in _RAW_TEX + _PROSE:
+        m = pat.search(text)
+        if m:
+            bad.append(f"{what}: ...{text[max(0, m.start() - 40):m.end() + 40].strip()!r}...")
+    # --- outputs
+    for out in main.select(".cell_output .output.stderr, .cell_output .stderr"):
+        bad.append(f"stderr output block: {_text(out).strip()[:100]!r}")
+    for out in main.select(".cell_output pre, .cell_output .output.text_plain, .cell_output .output.stream"):
+        t = _text(out)
+        for pat, what in _RAW_OUTPUT:
+            m = pat.search(t)
+            if m:
+                bad.append(f"output has {what}: {t[max(0, m.start() - 30):m.end() + 30].strip()!r}")
+    # --- visible code
+    for cell in main.select("div.cell"):
+        inp = cell.select_one("div.cell_input")
+        if inp is None or inp.find_parent("details") is not None or "tag_hide-input" in cell.get("class", []):
+            continue
+        src = _text(inp.select_one("pre") or inp)
+        n = len(src.rstrip("\n").splitlines())
+        head = src.strip().splitlines()[0][:60] if src.strip() else ""
+        if n > MAX_VISIBLE_CELL_LINES:
+            bad.append(f"visible code cell of {n} lines (max {MAX_VISIBLE_CELL_LINES}): {head!r}")
+        if cell.find_parent(class_="solution") is None and _PLUMBING.search(src):
+            line = _PLUMBING.search(src).group(0).strip()
+            bad.append(f"visible plumbing `{line}` in a shown cell (tag it remove-input/remove-cell): {head!r}")
+        prev = cell.find_previous_sibling()
+        if prev is not None and ("solution" in prev.get("class", []) or "dropdown" in prev.get("class", [])):
+            bad.append(f"a code cell right after a solution dropdown sits outside it (use solution-start/"
+                       f"solution-end): {head!r}")
+    for block in main.select("div.highlight pre"):
+        if block.find_parent(class_="cell") is None and _DOCSTRING.search(_text(block)):
+            bad.append(f"library code shown with its docstring: {_text(block).strip()[:60]!r}")
+    # --- exercises
+    for p in main.select("p"):
+        strong = p.find(["strong", "b"])
+        if strong is not None and p.contents and p.contents[0] == strong and \
+                re.match(r"\s*(Exercise|Solution)\b", strong.get_text()):
+            bad.append(f"exercise/solution as a bold paragraph, not sphinx-exercise: {strong.get_text()[:50]!r}")
+    for ex in main.select("div.exercise"):
+        title = ex.select_one(".admonition-title")
+        title = title.get_text(" ", strip=True) if title else ""
+        if not (ex.get("id") or "").startswith("ex-"):
+            bad.append(f"exercise without an `ex-<chapter>-<short>` label: {title!r}")
+        if not _DIFFICULTY.search(title):
+            bad.append(f"exercise title without a (★)/(★★)/(★★★) suffix: {title!r}")
+    # --- headings
+    for h in main.select("h4, h5, h6"):
+        bad.append(f"heading {h.name} (more than 3 levels): {h.get_text(' ', strip=True)[:60]!r}")
+    return list(dict.fromkeys(bad))
+
+
+_IDS = {}
+
+
+def _ids_of(path):
+    if path not in _IDS:
+        text = path.read_text(encoding="utf-8", errors="replace")
+        _IDS[path] = set(re.findall(r'\b(?:id|name)="([^"]+)"', text))
+    return _IDS[path]
+
+
+@pytest.mark.parametrize("name", PAGES)
+def test_static(name):
+    pytest.importorskip("bs4", reason="beautifulsoup4 is needed for the static checks")
+    page = _page(name)
+    bad = _static_problems(page)
+    assert not bad, f"{name}: {len(bad)} problem(s):\n  " + "\n  ".join(bad)
+
+
+# --------------------------------------------------------------------------
+# browser checks (headless Chromium over the DevTools protocol)
+# --------------------------------------------------------------------------
 
 
 class DevTools:
     """A minimal Chrome DevTools protocol client over one websocket (flat sessions)."""
 
     def __init__(self, url):
+        import websocket
+
+        self._ws_mod = websocket
         self.ws = websocket.create_connection(url, timeout=PAGE_TIMEOUT, suppress_origin=True)
         self.next_id = 0
         self.events = []
@@ -71,6 +285,7 @@ class DevTools:
         msg = {"id": self.next_id, "method": method, "params": params}
         if session:
             msg["sessionId"] = session
+        self.ws.settimeout(PAGE_TIMEOUT)
         self.ws.send(json.dumps(msg))
         while True:
             reply = json.loads(self.ws.recv())
@@ -89,7 +304,7 @@ class DevTools:
             self.ws.settimeout(max(0.1, deadline - time.monotonic()))
             try:
                 self.events.append(json.loads(self.ws.recv()))
-            except websocket.WebSocketTimeoutException:
+            except self._ws_mod.WebSocketTimeoutException:
                 break
         raise TimeoutError(f"no {method} within {timeout} s")
 
@@ -104,22 +319,23 @@ class DevTools:
         self.ws.close()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture(scope="session")
 def browser():
+    try:
+        import websocket  # noqa: F401
+    except ImportError:
+        _unavailable("websocket-client is not installed (needed to drive Chromium)")
     exe = _chromium()
     if exe is None:
-        pytest.skip("no Chromium on this machine (Debian: apt-get install chromium); .ci/run installs it")
-    if not _pages():
-        pytest.skip(f"the book is not built ({HTML / 'index.html'} is missing): run `make book` first")
+        _unavailable("no Chromium on this machine (Debian: apt-get install chromium); .ci/run installs it")
     profile = tempfile.mkdtemp(prefix="lqr-chromium-")
-    # The flags keep Chromium off the network (this machine has none) and
-    # out of first-run work; --remote-debugging-port=0 picks a free port and
-    # writes it to DevToolsActivePort in the profile.
+    # Off the network and out of first-run work; --remote-debugging-port=0
+    # picks a free port and writes it to DevToolsActivePort in the profile.
     proc = subprocess.Popen(
         [exe, "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
          "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--disable-extensions", "--hide-scrollbars", "--allow-file-access-from-files",
-         f"--window-size={WIDTH},{HEIGHT}", "--remote-debugging-port=0", "--remote-allow-origins=*",
+         f"--window-size={WIDTHS[0]},{HEIGHT}", "--remote-debugging-port=0", "--remote-allow-origins=*",
          f"--user-data-dir={profile}", "about:blank"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
     )
@@ -145,72 +361,195 @@ def browser():
 _INSPECT = r"""
 (async () => {
   const t0 = Date.now();
-  // MathJax 3 loads deferred; wait for it to exist, then for its typesetting.
   const hasMath = document.querySelector('.math') !== null;
   while (hasMath && !(window.MathJax && MathJax.startup && MathJax.startup.promise) && Date.now() - t0 < 20000)
     await new Promise(r => setTimeout(r, 50));
   if (hasMath && window.MathJax && MathJax.startup) await MathJax.startup.promise;
+  if (document.fonts) await document.fonts.ready;
+  const visible = e => { const b = e.getBoundingClientRect(); return b.width > 0 && b.height > 0 &&
+                         getComputedStyle(e).visibility !== 'hidden'; };
+  const short = e => (e.innerText || e.textContent || '').replace(/\s+/g, ' ').trim().slice(0, 70);
+  const main = document.querySelector('main') || document.body || document.documentElement;
+
+  // 1. solutions, before anything is opened: their outputs must be hidden
+  const openSolutionOutputs = [...main.querySelectorAll('.solution .cell_output, .solution .output')]
+    .filter(visible).map(short);
+
+  // open every dropdown / toggle so hidden code and figures are measured too
+  main.querySelectorAll('details').forEach(d => d.open = true);
+  main.querySelectorAll('.toggle-hidden').forEach(e => e.classList.remove('toggle-hidden'));
+  main.querySelectorAll('.dropdown.toggle-hidden, .admonition.toggle-hidden').forEach(e => e.classList.remove('toggle-hidden'));
+  await new Promise(r => setTimeout(r, 100));
   const imgs = [...document.images];
   await Promise.all(imgs.map(i => i.complete ? null : new Promise(r => { i.onload = i.onerror = r; })));
-  const main = document.querySelector('main') || document.body || document.documentElement;
+
+  // 2. raw TeX left in the text after typesetting
   const clone = main.cloneNode(true);
-  clone.querySelectorAll('pre, code, script, style, mjx-container, .highlight').forEach(e => e.remove());
+  clone.querySelectorAll('pre, code, script, style, mjx-container, .highlight, .cell_output, mjx-assistive-mml')
+    .forEach(e => e.remove());
   const text = clone.textContent;
   const raw = [];
-  for (const pat of ['$$', '\\(', '\\[']) if (text.includes(pat)) raw.push(pat);
+  for (const pat of ['$', '\\(', '\\[']) if (text.includes(pat)) raw.push(pat);
+
+  // 3. display math
+  const cueOf = e => { const s = getComputedStyle(e);
+    return {scrolls: ['auto', 'scroll'].includes(s.overflowX), cue: s.backgroundImage !== 'none' &&
+            s.backgroundAttachment.includes('local')}; };
+  const math = [];
+  main.querySelectorAll('div.math mjx-container, mjx-container[display="true"]').forEach(c => {
+    if (!visible(c)) return;
+    const box = c.getBoundingClientRect();
+    const parent = c.parentElement.getBoundingClientRect();
+    const inner = c.querySelector('mjx-math');
+    const content = inner ? inner.getBoundingClientRect() : box;
+    const eqno = c.parentElement.querySelector(':scope > .eqno');
+    let overlap = false;
+    if (eqno) { const n = eqno.getBoundingClientRect();
+      overlap = n.left < Math.min(box.right, content.right) - 1 && n.right > Math.max(box.left, content.left) + 1; }
+    math.push({text: (c.querySelector('mjx-assistive-mml') || c).textContent.replace(/\s+/g, ' ').slice(0, 70),
+               over: c.scrollWidth - c.clientWidth, width: c.clientWidth, need: c.scrollWidth,
+               outOfParent: box.right - parent.right, overlap, ...cueOf(c)});
+  });
+
+  // 4. code and output blocks
+  const pres = [];
+  main.querySelectorAll('pre').forEach(p => {
+    if (!visible(p)) return;
+    const where = p.closest('.cell_output') ? 'output' : 'code';
+    pres.push({where, over: p.scrollWidth - p.clientWidth, width: p.clientWidth, need: p.scrollWidth,
+               text: short(p), ...cueOf(p)});
+  });
+
+  // 5. tables (at 1280 px)
   const wide = [];
   main.querySelectorAll('table').forEach(t => {
-    const box = t.parentElement;
+    const box = t.closest('.pst-scrollable-table-container, .table-wrapper') || t.parentElement;
     if (t.scrollWidth > box.clientWidth + 2)
-      wide.push({text: (t.innerText || '').slice(0, 60), table: t.scrollWidth, column: box.clientWidth});
+      wide.push({text: short(t), table: t.scrollWidth, column: box.clientWidth});
   });
+
+  // 6. images: size on screen (text size is computed in Python from the file)
+  const images = imgs.filter(i => main.contains(i)).map(i => ({src: i.currentSrc || i.src,
+    shown: i.getBoundingClientRect().width, natural: i.naturalWidth, ok: i.complete && i.naturalWidth > 0,
+    alt: i.alt || ''}));
+
+  const toggles = [...document.querySelectorAll('.theme-switch-button')].filter(visible).length;
   const searchBoxes = [...document.querySelectorAll('input[type=search], .search-button, .search-button-field')]
     .filter(e => e.offsetParent !== null && e.getBoundingClientRect().width > 0).length;
   return {
-    hasMath,
-    isSearchPage: location.pathname.endsWith('/search.html'),
-    typeset: document.querySelectorAll('mjx-container').length,
+    hasMath, typeset: document.querySelectorAll('mjx-container').length,
     mathErrors: document.querySelectorAll('mjx-merror, [data-mjx-error]').length,
-    raw,
-    brokenImages: imgs.filter(i => !(i.naturalWidth > 0)).map(i => i.getAttribute('src')),
-    // a figure's alt text must say what it shows, not repeat the file name
-    badAlt: imgs.filter(i => !(i.alt || '').trim() || /\.(png|svg|jpe?g|gif)$|jupyter_execute|_images\//i.test(i.alt))
-                .map(i => i.getAttribute('src')),
-    pageWidth: document.documentElement.scrollWidth,
-    viewWidth: window.innerWidth,
-    wide,
-    searchBoxes,
-    links: [...document.querySelectorAll('a[href]')].map(a => a.href),
-    ids: [...document.querySelectorAll('[id]')].map(e => e.id)
-         .concat([...document.querySelectorAll('a[name]')].map(a => a.name)),
+    isSearchPage: location.pathname.endsWith('/search.html'),
+    raw, math, pres, wide, images, openSolutionOutputs, toggles, searchBoxes,
+    theme: document.documentElement.dataset.theme || '',
+    pageWidth: document.documentElement.scrollWidth, viewWidth: window.innerWidth,
   };
 })()
 """
 
+_RESULTS = {}
 
-def _load(dt, page):
+
+def _load(dt, page, width):
+    key = (page, width)
+    if key in _RESULTS:
+        return _RESULTS[key]
     target = dt.call("Target.createTarget", url="about:blank")["targetId"]
     session = dt.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
-    for domain in ("Page", "Runtime", "Log", "Network"):
-        dt.call(f"{domain}.enable", session)
-    dt.call("Emulation.setDeviceMetricsOverride", session, width=WIDTH, height=HEIGHT,
-            deviceScaleFactor=1, mobile=False)
-    dt.events = [e for e in dt.events if e.get("sessionId") != session]
-    dt.call("Page.navigate", session, url=page.as_uri())
-    dt.wait_for("Page.loadEventFired", session)
-    info = dt.evaluate(session, _INSPECT)
-    shots = os.environ.get("LQR_HTML_SCREENSHOTS")
-    if shots:
-        out = Path(shots) / (str(page.relative_to(HTML)).replace(os.sep, "__") + ".png")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        png = dt.call("Page.captureScreenshot", session, format="png", captureBeyondViewport=False)
-        out.write_bytes(base64.b64decode(png["data"]))
-    events = [e for e in dt.events if e.get("sessionId") == session]
-    dt.call("Target.closeTarget", targetId=target)
+    try:
+        for domain in ("Page", "Runtime", "Log", "Network"):
+            dt.call(f"{domain}.enable", session)
+        dt.call("Emulation.setDeviceMetricsOverride", session, width=width, height=HEIGHT,
+                deviceScaleFactor=1, mobile=width < 600)
+        dt.events = [e for e in dt.events if e.get("sessionId") != session]
+        dt.call("Page.navigate", session, url=page.as_uri())
+        dt.wait_for("Page.loadEventFired", session)
+        info = dt.evaluate(session, _INSPECT)
+        shots = os.environ.get("LQR_HTML_SCREENSHOTS")
+        if shots:
+            out = Path(shots) / f"{width}" / (str(page.relative_to(HTML)).replace(os.sep, "__") + ".png")
+            out.parent.mkdir(parents=True, exist_ok=True)
+            png = dt.call("Page.captureScreenshot", session, format="png", captureBeyondViewport=False)
+            out.write_bytes(base64.b64decode(png["data"]))
+        events = [e for e in dt.events if e.get("sessionId") == session]
+    finally:
+        dt.call("Target.closeTarget", targetId=target)
+        dt.events = [e for e in dt.events if e.get("sessionId") != session]
+    _RESULTS[key] = (info, events)
     return info, events
 
 
-def _problems(info, events):
+def _svg_min_text(path):
+    """(smallest font size in SVG user units, viewBox width, number of <text>), or None."""
+    try:
+        root = ET.parse(path).getroot()
+    except (ET.ParseError, OSError):
+        return None
+    vb = (root.get("viewBox") or "").split()
+    width = float(vb[2]) if len(vb) == 4 else float(re.sub(r"[a-z]+$", "", root.get("width", "0")) or 0)
+    sizes = []
+    for el in root.iter():
+        if not el.tag.endswith("text"):
+            continue
+        style = el.get("style", "") + ";" + "".join(c.get("style", "") for c in el if c.tag.endswith("tspan"))
+        m = re.search(r"font(?:-size)?\s*:\s*(?:[a-z]+\s+)*([\d.]+)(px|pt)?", style)
+        size = float(m.group(1)) if m else float(re.sub(r"[a-z]+$", "", el.get("font-size", "0")) or 0)
+        if m and m.group(2) == "pt":
+            size *= 4 / 3
+        if size:
+            sizes.append(size)
+    has_glyph_paths = any(el.tag.endswith("use") for el in root.iter()) and not sizes
+    return (min(sizes) if sizes else None), width, len(sizes), has_glyph_paths
+
+
+def _image_problems(images, width):
+    bad = []
+    for im in images:
+        src = im["src"]
+        name = urllib.parse.unquote(urllib.parse.urlsplit(src).path).rsplit("/", 1)[-1]
+        if not im["ok"]:
+            bad.append(f"image did not load: {name}")
+            continue
+        alt = im["alt"].strip()
+        if not alt or re.search(r"\.(png|svg|jpe?g|gif)$|jupyter_execute|_images/", alt, re.I):
+            bad.append(f"image without real alt text: {name}")
+        if not src.startswith("file://") or im["shown"] <= 0:
+            continue
+        path = Path(urllib.parse.unquote(urllib.parse.urlsplit(src).path))
+        if path.suffix.lower() == ".svg":
+            res = _svg_min_text(path)
+            if res is None:
+                continue
+            smallest, vbw, ntext, glyph_paths = res
+            if glyph_paths:
+                bad.append(f"SVG figure {name} has its text as paths: set svg.fonttype = 'none' (bookstyle.use())")
+            elif smallest and vbw:
+                px = smallest * im["shown"] / vbw
+                if px < MIN_FIGURE_TEXT_PX - 1e-6:
+                    bad.append(f"figure text {px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): "
+                               f"{name} ({smallest:g} units in a {vbw:g}-unit-wide SVG shown {im['shown']:.0f} px wide)")
+        elif path.suffix.lower() in (".png", ".jpg", ".jpeg"):
+            ratio = im["shown"] / im["natural"]
+            dpi = 100.0
+            try:
+                from PIL import Image
+
+                with Image.open(path) as pil:
+                    dpi = float((pil.info.get("dpi") or (100.0,))[0]) or 100.0
+            except Exception:  # noqa: BLE001 - no PIL or odd file: assume matplotlib's 100 dpi
+                pass
+            px = PNG_ASSUMED_PT * dpi / 72 * ratio
+            if px < MIN_FIGURE_TEXT_PX:
+                bad.append(f"figure text ~{px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): {name} "
+                           f"is {im['natural']} px at {dpi:g} dpi shown {im['shown']:.0f} px wide (use SVG)")
+            if width == WIDTHS[0] and ratio > 0.55:
+                bad.append(f"PNG {name} is not sharp on HiDPI screens ({im['natural']} px shown "
+                           f"{im['shown']:.0f} px wide; use SVG or a 2x PNG)")
+    return bad
+
+
+def _browser_problems(info, events, width):
+    wide_screen = width == WIDTHS[0]
     bad = []
     if info["hasMath"] and info["typeset"] == 0:
         bad.append("has math but MathJax typeset nothing")
@@ -218,16 +557,37 @@ def _problems(info, events):
         bad.append(f"{info['mathErrors']} MathJax error node(s)")
     if info["raw"]:
         bad.append(f"raw TeX delimiters left in the text: {info['raw']}")
-    if info["brokenImages"]:
-        bad.append(f"images that did not load: {info['brokenImages']}")
-    if info["badAlt"]:
-        bad.append(f"images whose alt text is empty or a file name: {info['badAlt']}")
+    for m in info["math"]:
+        if m["overlap"]:
+            bad.append(f"equation number overlaps its equation: {m['text']!r}")
+        if m["outOfParent"] > 1:
+            bad.append(f"display equation cut off by its container ({m['outOfParent']:.0f} px): {m['text']!r}")
+        if m["over"] > 1:
+            if wide_screen:
+                bad.append(f"display equation wider than the column ({m['need']} > {m['width']} px): "
+                           f"break it with aligned/split: {m['text']!r}")
+            elif not (m["scrolls"] and m["cue"]):
+                bad.append(f"display equation clipped with no scroll cue ({m['need']} > {m['width']} px): {m['text']!r}")
+    for p in info["pres"]:
+        if p["over"] > 1:
+            if wide_screen:
+                bad.append(f"{p['where']} line wider than its box ({p['need']} > {p['width']} px): {p['text']!r}")
+            elif not (p["scrolls"] and p["cue"]):
+                bad.append(f"{p['where']} block cut off with no scroll cue: {p['text']!r}")
+    for s in info["openSolutionOutputs"]:
+        bad.append(f"solution output visible without opening the dropdown: {s!r}")
+    bad += _image_problems(info["images"], width)
     if info["pageWidth"] > info["viewWidth"] + 1:
         bad.append(f"page scrolls sideways: {info['pageWidth']} px wide in a {info['viewWidth']} px window")
-    for t in info["wide"]:
-        bad.append(f"table wider than its column ({t['table']} > {t['column']} px): {t['text']!r}")
-    if info["searchBoxes"] > 1 and not info.get("isSearchPage"):
-        bad.append(f"{info['searchBoxes']} visible search boxes, expected one")
+    if wide_screen:
+        for t in info["wide"]:
+            bad.append(f"table wider than its column ({t['table']} > {t['column']} px): {t['text']!r}")
+        if info["searchBoxes"] > 1 and not info["isSearchPage"]:
+            bad.append(f"{info['searchBoxes']} visible search boxes, expected one")
+    if info["toggles"]:
+        bad.append("the dark-mode switch is visible (the book is light only: book.css)")
+    if info["theme"] not in ("", "light"):
+        bad.append(f"page is in {info['theme']!r} mode (the book is light only)")
     for ev in events:
         method, params = ev.get("method"), ev.get("params", {})
         if method == "Runtime.exceptionThrown":
@@ -245,57 +605,23 @@ def _problems(info, events):
     return bad
 
 
-def _ids_of(path, cache):
-    if path not in cache:
-        text = path.read_text(encoding="utf-8", errors="replace")
-        cache[path] = set(re.findall(r'\b(?:id|name)="([^"]+)"', text))
-    return cache[path]
+@pytest.mark.parametrize("name", PAGES)
+@pytest.mark.parametrize("width", WIDTHS)
+def test_browser(browser, width, name):
+    page = _page(name)
+    if _REDIRECT.match(page.read_text(encoding="utf-8", errors="replace")[:300]):
+        pytest.skip("a redirect page (test_static checks its target)")
+    info, events = _load(browser, page, width)
+    bad = _browser_problems(info, events, width)
+    # the same message twice (e.g. one console error per script) says nothing new
+    bad = list(dict.fromkeys(bad))
+    assert not bad, f"{name} at {width} px: {len(bad)} problem(s):\n  " + "\n  ".join(bad)
 
 
-_REDIRECT = re.compile(r'^\s*<meta http-equiv="Refresh" content="0; url=([^"]+)"', re.I)
-
-
-def test_every_page_renders_offline_and_fits(browser):
-    pages = _pages()
-    problems, ids, links = {}, {}, {}
-    for page in pages:
-        redirect = _REDIRECT.match(page.read_text(encoding="utf-8", errors="replace")[:300])
-        if redirect:  # the root index.html only forwards to the first page
-            if not (page.parent / redirect.group(1)).is_file():
-                problems[str(page.relative_to(HTML))] = [f"redirects to a missing page: {redirect.group(1)}"]
-            continue
-        info, events = _load(browser, page)
-        ids[page] = set(info["ids"])
-        links[page] = info["links"]
-        bad = _problems(info, events)
-        if bad:
-            problems[str(page.relative_to(HTML))] = bad
-    # internal links and anchors
-    for page, hrefs in links.items():
-        for href in hrefs:
-            url = urllib.parse.urlsplit(href)
-            if url.scheme != "file":
-                continue  # external links are fine to show; nothing is fetched
-            target = Path(urllib.parse.unquote(url.path))
-            if target.is_dir():
-                target = target / "index.html"
-            where = str(page.relative_to(HTML))
-            if not target.exists():
-                problems.setdefault(where, []).append(f"link to a missing file: {href}")
-                continue
-            frag = urllib.parse.unquote(url.fragment)
-            if frag and target.suffix == ".html":
-                known = ids.get(target) if target in ids else _ids_of(target, ids)
-                if frag not in known:
-                    problems.setdefault(where, []).append(f"link to a missing anchor: {href}")
-    report = "\n".join(f"{p}:\n  " + "\n  ".join(sorted(set(b))) for p, b in sorted(problems.items()))
-    assert not problems, f"{len(problems)} of {len(pages)} pages have problems:\n{report}"
-
-
-def test_every_chapter_with_math_is_typeset(browser):
+def test_chapters_with_math_are_typeset(browser):
     # A check of the check: the chapters do have math, and it was typeset.
     page = HTML / "book" / "gradient.html"
     if not page.is_file():
-        pytest.skip("the gradient chapter was not built")
-    info, _ = _load(browser, page)
+        _unavailable("the gradient chapter was not built")
+    info, _ = _load(browser, page, WIDTHS[0])
     assert info["hasMath"] and info["typeset"] > 10

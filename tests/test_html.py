@@ -87,7 +87,7 @@ def _chromium():
     return None
 
 
-_REDIRECT = re.compile(r'^\s*<meta http-equiv="Refresh" content="0; url=([^"]+)"', re.I)
+_REDIRECT = re.compile(r'^\s*<meta http-equiv="Refresh" content="0; url=([^"]+)"', re.IGNORECASE)
 
 
 def _all_pages():
@@ -139,7 +139,7 @@ _RAW_OUTPUT = [
     (re.compile(r"\b[A-Z]\w+\(\w+=[^)]{0,80}"), "dataclass/namedtuple repr `Name(field=...)`"),
     (re.compile(r"\{['\"][^'\"]+['\"]:\s*[-+]?\d"), "dict repr"),
     (re.compile(r"\d\.\d{12,}"), "float printed with 13+ digits"),
-    (re.compile(r"(?<![\w.])-?nan(?![\w(])", re.I), "`nan` in an output"),
+    (re.compile(r"(?<![\w.])-?nan(?![\w(])", re.IGNORECASE), "`nan` in an output"),
     (re.compile(r"/tmp/ipykernel|site-packages/"), "a file path from the kernel (a warning?)"),
     (re.compile(r"\b\w*(Warning|Error)\b:"), "a warning or error message"),
     (re.compile(r"\b\d+(\.\d+)?\s?(s|ms|sec|seconds)\b(?!\w)"), "timing chatter"),
@@ -147,11 +147,11 @@ _RAW_OUTPUT = [
 ]
 _PROSE = [
     (re.compile(r"\b0(\.0+)?e[+-]?0+\b"), "a zero written as `0e+00` (say 'agree to rounding (< 1e-15)')"),
-    (re.compile(r"\d\.\d{7,}"), "a number with 8+ digits in the prose"),
+    (re.compile(r"(?<![\w./])\d\.\d{7,}"), "a number with 8+ digits in the prose"),
     (re.compile(r"\bnp\.float64\(|\btensor\("), "a raw repr in the prose"),
 ]
-_PLUMBING = re.compile(r"^\s*(glue\(|assert\b|torch\.set_num_threads|np\.random\.seed|torch\.manual_seed)", re.M)
-_DOCSTRING = re.compile(r"^\s*(Parameters|Returns|Raises)\n\s*-{4,}", re.M)
+_PLUMBING = re.compile(r"^\s*(glue\(|assert\b|torch\.set_num_threads|np\.random\.seed|torch\.manual_seed)", re.MULTILINE)
+_DOCSTRING = re.compile(r"^\s*(Parameters|Returns|Raises)\n\s*-{4,}", re.MULTILINE)
 _DIFFICULTY = re.compile(r"\((\u2605{1,3})\)\s*\)?\s*$")
 
 
@@ -209,6 +209,10 @@ def _static_problems(page):
                 bad.append(f"output has {what}: {t[max(0, m.start() - 30):m.end() + 30].strip()!r}")
     # --- visible code
     for cell in main.select("div.cell"):
+        prev = cell.find_previous_sibling()
+        if prev is not None and ("solution" in prev.get("class", []) or "dropdown" in prev.get("class", [])):
+            bad.append(f"a code cell right after a solution dropdown sits outside it (use solution-start/"
+                       f"solution-end): {_text(cell).strip()[:60]!r}")
         inp = cell.select_one("div.cell_input")
         if inp is None or inp.find_parent("details") is not None or "tag_hide-input" in cell.get("class", []):
             continue
@@ -220,10 +224,6 @@ def _static_problems(page):
         if cell.find_parent(class_="solution") is None and _PLUMBING.search(src):
             line = _PLUMBING.search(src).group(0).strip()
             bad.append(f"visible plumbing `{line}` in a shown cell (tag it remove-input/remove-cell): {head!r}")
-        prev = cell.find_previous_sibling()
-        if prev is not None and ("solution" in prev.get("class", []) or "dropdown" in prev.get("class", [])):
-            bad.append(f"a code cell right after a solution dropdown sits outside it (use solution-start/"
-                       f"solution-end): {head!r}")
     for block in main.select("div.highlight pre"):
         if block.find_parent(class_="cell") is None and _DOCSTRING.search(_text(block)):
             bad.append(f"library code shown with its docstring: {_text(block).strip()[:60]!r}")
@@ -231,7 +231,9 @@ def _static_problems(page):
     for p in main.select("p"):
         strong = p.find(["strong", "b"])
         if strong is not None and p.contents and p.contents[0] == strong and \
-                re.match(r"\s*(Exercise|Solution)\b", strong.get_text()):
+                (re.match(r"\s*(Exercise|Solution)\b", strong.get_text())
+                 or (p.find_parent(class_=["exercise", "solution"]) is None
+                     and any((sec.get("id") or "").startswith("exercise") for sec in p.find_parents("section")))):
             bad.append(f"exercise/solution as a bold paragraph, not sphinx-exercise: {strong.get_text()[:50]!r}")
     for ex in main.select("div.exercise"):
         title = ex.select_one(".admonition-title")
@@ -375,6 +377,10 @@ _INSPECT = r"""
   const openSolutionOutputs = [...main.querySelectorAll('.solution .cell_output, .solution .output')]
     .filter(visible).map(short);
 
+  // code hidden behind "show code" is not checked for width (it scrolls, with
+  // the cue); solutions are meant to be read, so theirs is
+  main.querySelectorAll('pre').forEach(p => { if (!visible(p) && !p.closest('.solution'))
+    p.dataset.lqrHidden = '1'; });
   // open every dropdown / toggle so hidden code and figures are measured too
   main.querySelectorAll('details').forEach(d => d.open = true);
   main.querySelectorAll('.toggle-hidden').forEach(e => e.classList.remove('toggle-hidden'));
@@ -414,7 +420,7 @@ _INSPECT = r"""
   // 4. code and output blocks
   const pres = [];
   main.querySelectorAll('pre').forEach(p => {
-    if (!visible(p)) return;
+    if (!visible(p) || p.dataset.lqrHidden) return;
     const where = p.closest('.cell_output') ? 'output' : 'code';
     pres.push({where, over: p.scrollWidth - p.clientWidth, width: p.clientWidth, need: p.scrollWidth,
                text: short(p), ...cueOf(p)});
@@ -480,26 +486,37 @@ def _load(dt, page, width):
 
 
 def _svg_min_text(path):
-    """(smallest font size in SVG user units, viewBox width, number of <text>), or None."""
+    """Smallest text of an SVG figure: (size in user units, viewBox width, #texts, text-as-paths).
+
+    The size of one ``<text>`` is its main line: the largest font size among
+    it and its ``<tspan>``s (matplotlib writes mathtext as tspans; sub- and
+    superscripts such as the exponent of a ``10^{-3}`` tick may be smaller).
+    """
     try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError):
+        raw = path.read_text(encoding="utf-8", errors="replace")
+        root = ET.fromstring(raw.encode())
+    except (ET.ParseError, OSError, ValueError):
         return None
     vb = (root.get("viewBox") or "").split()
     width = float(vb[2]) if len(vb) == 4 else float(re.sub(r"[a-z]+$", "", root.get("width", "0")) or 0)
+
+    def size_of(el):
+        m = re.search(r"font(?:-size)?\s*:\s*(?:[a-z]+\s+)*([\d.]+)(px|pt)?", el.get("style", ""))
+        if m:
+            return float(m.group(1)) * (4 / 3 if m.group(2) == "pt" else 1)
+        return float(re.sub(r"[a-z]+$", "", el.get("font-size", "0")) or 0)
+
     sizes = []
     for el in root.iter():
-        if not el.tag.endswith("text"):
+        if el.tag.rsplit("}", 1)[-1] != "text":
             continue
-        style = el.get("style", "") + ";" + "".join(c.get("style", "") for c in el if c.tag.endswith("tspan"))
-        m = re.search(r"font(?:-size)?\s*:\s*(?:[a-z]+\s+)*([\d.]+)(px|pt)?", style)
-        size = float(m.group(1)) if m else float(re.sub(r"[a-z]+$", "", el.get("font-size", "0")) or 0)
-        if m and m.group(2) == "pt":
-            size *= 4 / 3
-        if size:
-            sizes.append(size)
-    has_glyph_paths = any(el.tag.endswith("use") for el in root.iter()) and not sizes
-    return (min(sizes) if sizes else None), width, len(sizes), has_glyph_paths
+        own = [size_of(el)] + [size_of(t) for t in el.iter() if t.tag.rsplit("}", 1)[-1] == "tspan"]
+        own = [x for x in own if x > 0]
+        if own and "".join(el.itertext()).strip():
+            sizes.append(max(own))
+    # svg.fonttype = "path" (matplotlib's default) stores glyphs as <path id="DejaVuSans-...">
+    glyph_paths = not sizes and re.search(r'<path id="(DejaVu|STIX|Cm|cm)', raw) is not None
+    return (min(sizes) if sizes else None), width, len(sizes), glyph_paths
 
 
 def _image_problems(images, width):
@@ -511,16 +528,16 @@ def _image_problems(images, width):
             bad.append(f"image did not load: {name}")
             continue
         alt = im["alt"].strip()
-        if not alt or re.search(r"\.(png|svg|jpe?g|gif)$|jupyter_execute|_images/", alt, re.I):
+        if not alt or re.search(r"\.(png|svg|jpe?g|gif)$|jupyter_execute|_images/", alt, re.IGNORECASE):
             bad.append(f"image without real alt text: {name}")
-        if not src.startswith("file://") or im["shown"] <= 0:
-            continue
+        if not src.startswith("file://") or im["shown"] < 100:
+            continue  # icons of the theme; figures are wider
         path = Path(urllib.parse.unquote(urllib.parse.urlsplit(src).path))
         if path.suffix.lower() == ".svg":
             res = _svg_min_text(path)
             if res is None:
                 continue
-            smallest, vbw, ntext, glyph_paths = res
+            smallest, vbw, _ntext, glyph_paths = res
             if glyph_paths:
                 bad.append(f"SVG figure {name} has its text as paths: set svg.fonttype = 'none' (bookstyle.use())")
             elif smallest and vbw:
@@ -536,8 +553,8 @@ def _image_problems(images, width):
 
                 with Image.open(path) as pil:
                     dpi = float((pil.info.get("dpi") or (100.0,))[0]) or 100.0
-            except Exception:  # noqa: BLE001 - no PIL or odd file: assume matplotlib's 100 dpi
-                pass
+            except (ImportError, OSError, ValueError, TypeError):
+                dpi = 100.0  # no PIL or an odd file: assume matplotlib's 100 dpi
             px = PNG_ASSUMED_PT * dpi / 72 * ratio
             if px < MIN_FIGURE_TEXT_PX:
                 bad.append(f"figure text ~{px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): {name} "

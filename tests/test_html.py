@@ -368,8 +368,11 @@ _INSPECT = r"""
     await new Promise(r => setTimeout(r, 50));
   if (hasMath && window.MathJax && MathJax.startup) await MathJax.startup.promise;
   if (document.fonts) await document.fonts.ready;
+  // closed <details> keep a layout box in Chromium (content-visibility), so
+  // ask checkVisibility and look for a closed <details> around the element
   const visible = e => { const b = e.getBoundingClientRect(); return b.width > 0 && b.height > 0 &&
-                         getComputedStyle(e).visibility !== 'hidden'; };
+                         getComputedStyle(e).visibility !== 'hidden' && !e.closest('details:not([open])') &&
+                         (!e.checkVisibility || e.checkVisibility({opacityProperty: true, visibilityProperty: true})); };
   const short = e => (e.innerText || e.textContent || '').replace(/\s+/g, ' ').trim().slice(0, 70);
   const main = document.querySelector('main') || document.body || document.documentElement;
 

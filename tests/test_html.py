@@ -126,11 +126,13 @@ def _is_chapter(page):
 # static checks (bs4)
 # --------------------------------------------------------------------------
 
+# a Markdown table rule: |---| or, after smart quotes, |—| / |–|
+_TABLE_RULE = re.compile(r"\|\s*:?(-{3,}|[\u2014\u2013]{1,3}):?\s*\|")
 _RAW_TEX = [
     (re.compile(r"\$"), "raw `$` (math not typeset, or a literal dollar)"),
     (re.compile(r"\\[()\[\]]"), r"raw `\(`/`\[` delimiter"),
     (re.compile(r"\\(texttt|textbf|emph|mathrm|frac|top|sqrt|operatorname)\b"), "raw TeX command"),
-    (re.compile(r"\|\s*:?[-\u2014\u2013]{3,}:?\s*\|"), "raw Markdown table text `|---|`"),
+    (_TABLE_RULE, "raw Markdown table text `|---|`"),
 ]
 _RAW_OUTPUT = [
     (re.compile(r"\bnp\.(float|int|complex|bool_|str_)\w*\("), "numpy scalar repr `np.float64(...)`"),
@@ -201,6 +203,10 @@ def _static_problems(page):
     # --- outputs
     for out in main.select(".cell_output .output.stderr, .cell_output .stderr"):
         bad.append(f"stderr output block: {_text(out).strip()[:100]!r}")
+    for out in main.select(".cell_output"):
+        m = _TABLE_RULE.search(_text(out))
+        if m:
+            bad.append(f"output shows a raw Markdown table (render it with a real table): {_text(out).strip()[:60]!r}")
     for out in main.select(".cell_output pre, .cell_output .output.text_plain, .cell_output .output.stream"):
         t = _text(out)
         for pat, what in _RAW_OUTPUT:

@@ -64,7 +64,7 @@ test-lib: venv
 
 # Every page of _build/html in headless Chromium (skips, saying why, without one).
 check-html: book
-	$(PY) -m pytest -p no:cacheprovider -rs tests/test_html.py
+	$(PY) -m pytest -p no:cacheprovider -rs -n 2 tests/test_html.py
 
 # The robustness test with every perturbation and thread count (slower).
 robust: venv

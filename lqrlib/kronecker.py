@@ -6,9 +6,10 @@ checking and for small n only; :mod:`lqrlib.structured` computes the same
 quantities in O(n^3).
 
 All functions take the closed loop ``Acl = A - B K`` and return tensors in
-the dtype and device of their inputs. This path does not estimate its
-conditioning and never warns (a dense LU of ``T`` is not more accurate than
-the structured solves; see book/accuracy.ipynb).
+the dtype and device of their inputs. The solves of Eqs 8 and 18 estimate
+their condition from their own LU (:func:`lqrlib.conditioning.kronecker_solve`)
+and warn like the structured path; the accuracy contract is stated in
+:class:`lqrlib.IllConditionedWarning`.
 
 :func:`reference` evaluates the same formulas in mpmath at 50+ digits, the
 oracle of the accuracy tests; :func:`margin_system` and
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import torch
 
+from . import conditioning
 from .errors import LQRInputError
 from .linalg import commutation, kron, unvec, vec
 
@@ -58,14 +60,14 @@ def value_matrix(Acl, Q, R, K, gamma):
     """Eq 8: ``vec P = (I - gamma Acl' kron Acl')^{-1} vec(Q + K'RK)``."""
     n = Acl.shape[0]
     T = _stein_operator(Acl.mT, gamma)
-    return unvec(torch.linalg.solve(T, vec(Q + K.mT @ R @ K)), n, n)
+    return unvec(conditioning.kronecker_solve(T, vec(Q + K.mT @ R @ K), "Eq 8's solve"), n, n)
 
 
 def state_covariance(Acl, Sigma_eff, gamma):
     """Eq 18: ``vec Sigma = (I - gamma Acl kron Acl)^{-1} vec(S0 + gamma/(1-gamma) Sigma_w)``."""
     n = Acl.shape[0]
     T = _stein_operator(Acl, gamma)
-    return unvec(torch.linalg.solve(T, vec(Sigma_eff)), n, n)
+    return unvec(conditioning.kronecker_solve(T, vec(Sigma_eff), "Eq 18's solve"), n, n)
 
 
 def gradient(S, Sigma):

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import torch
 
-from . import kronecker, structured
+from . import conditioning, kronecker, structured
 from ._validation import (
     as_tensor,
     check_finite,
@@ -303,7 +303,10 @@ class PolicyPoint:
     def E(self):
         """Residual ``R K - gamma B' P Acl`` (the paper's S)."""
         s = self.lqr
-        return structured.residual(s.R, s.B, self.P, self.Acl, self.K, s.gamma)
+        E = structured.residual(s.R, s.B, self.P, self.Acl, self.K, s.gamma)
+        self.__dict__["E"] = E  # the estimate reads it (issue 16 hook)
+        conditioning.check(self, "E")
+        return E
 
     @cached_property
     def G(self):
@@ -332,6 +335,7 @@ class PolicyPoint:
     @cached_property
     def grad(self):
         """Gradient, Eq 16, as vec."""
+        conditioning.check(self, "grad")  # issue 16 hook: the derivative estimate
         return structured.gradient(self.E, self.Sigma)
 
     @cached_property
@@ -354,6 +358,7 @@ class PolicyPoint:
     def hessian(self):
         """Exact Hessian ``H + gamma Lambda``, symmetrized against rounding."""
         H = self.gauss_newton + self.lqr.gamma * self.transition_term
+        conditioning.check(self, "hessian", float(torch.linalg.matrix_norm(self.transition_term.detach(), 2)))
         return (H + H.mT) / 2
 
     def hvp(self, V):
@@ -373,4 +378,5 @@ class PolicyPoint:
             return unvec(out, m, n) if as_matrix else out
         Vm = V if as_matrix else unvec(V, m, n)
         out = structured.hvp(self.stein, s.B, self.Acl, self.Sigma, self.G, self.E, Vm, s.gamma)
+        conditioning.check_hvp(self, Vm, out)  # issue 16 hook
         return out if as_matrix else vec(out)

@@ -1,0 +1,309 @@
+"""First-order error estimates of the derivative quantities, and the literal path's condition.
+
+The accuracy contract itself is stated once, in :class:`lqrlib.IllConditionedWarning`;
+this module supplies the estimates that decide the warning for everything
+computed *from* the two Stein solves: the residual ``E`` (and so the natural
+and Gauss-Newton directions), the gradient, the Hessian and its products.
+
+Why the Stein condition alone is not enough
+-------------------------------------------
+The Stein solves for ``P`` and ``Sigma`` carry errors ``dP`` and ``dSigma``
+of relative size about ``cond * eps``, but *not in every direction alike*:
+a rounding residual ``r`` with ``-|r| I <= r <= |r| I`` is mapped by the
+positive operator ``T_adj^{-1}`` into ``-|r| W_a <= dP <= |r| W_a`` with
+``W_a = T_adj^{-1}(I)`` (and ``W_f = T^{-1}(I)`` for ``Sigma``). A slow mode
+of the closed loop that ``Q`` does not see (case 1 of issue 16) has ``P v = 0``
+but ``W_a`` of size ``1 / (1 - rho^2)`` along ``v``: the error of ``P`` lands
+exactly where ``Sigma`` is large, and ``E Sigma`` has an error of order
+``cond^2 eps`` relative to its size. The estimates below bound each
+first-order error term by these sandwiches, with the actual right-hand
+sides:
+
+* ``|B' dP X| <= |r| |W_a^{1/2} B|_2 |W_a^{1/2} X|_2``;
+* ``|E dSigma| <= |r'| |E W_f E'|_2^{1/2} |W_f|_2^{1/2}``;
+* the directional solves of ``Lambda`` inherit the error of ``E`` and
+  amplify it once more (``|T^{-1}(B V X' + X V' B')| <= 2 |V|
+  (|T^{-1}(B B')| |T^{-1}(X X')|)^{1/2}``),
+
+each relative to the size of the terms that cancel in the quantity (see
+:func:`scales`). Everything is ``O(n^3)``: a handful of products and, only
+when a free bound cannot rule a warning out, four extra Stein solves with the
+powers (or Schur factors) already computed.
+
+The literal path (:mod:`lqrlib.kronecker`) solves with an LU of the
+``n^2 x n^2`` operator; :func:`kronecker_solve` adds the condition estimate
+``|T^{-1}(I)|`` (one more solve with the same factors) and warns like the
+structured path.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import torch
+
+from .errors import IllConditionedWarning
+
+__all__ = ["ENABLED", "ESTIMATE_FACTOR", "scales", "estimates", "check", "kronecker_solve", "gain_forward_error"]
+
+#: Switch for the derivative estimates (bench/estimates.py times the library with it off).
+ENABLED = True
+
+#: Safety factor on the first-order bounds: it covers the rounding of the
+#: solves themselves (a backward error of a few ``eps`` per doubling step),
+#: as :data:`lqrlib.linalg.ERROR_FACTOR` does for P and Sigma.
+ESTIMATE_FACTOR = 20.0
+
+
+def _n2(X):
+    return float(torch.linalg.matrix_norm(X.detach(), 2)) if X.numel() else 0.0
+
+
+def _root_top(X):
+    """``|X|_2^{1/2}`` for a (numerically) PSD ``X``: ``|W^{1/2} Y|_2`` when ``X = Y' W Y``."""
+    X = X.detach()
+    return math.sqrt(max(float(torch.linalg.eigvalsh((X + X.mT) / 2)[-1]), 0.0))
+
+
+def _plain_solve(pt, C, adjoint):
+    """A Stein solve at ``pt`` that neither records a graph nor triggers the solver's own watch."""
+    stein = pt.stein
+    with torch.no_grad():
+        if stein.powers is not None:
+            X = C
+            for F in stein.powers:
+                X = X + (F.mT @ X @ F if adjoint else F @ X @ F.mT)
+            return X
+        return stein._factors.solve(C, adjoint)
+
+
+def scales(pt):
+    """Sizes of the terms that cancel, against which each quantity's error is measured.
+
+    ``E = R K - gamma B' P Acl`` vanishes at K*, and so does the gradient
+    ``2 E Sigma``; their accuracy is judged against ``|R K| + gamma |B' P Acl|``
+    and ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)`` (spectral norms), not
+    against their own vanishing size. The Hessian ``2 Sigma kron G + gamma
+    Lambda`` is judged against ``2 |Sigma| |G| + gamma |Lambda|``. For a
+    quantity without cancellation (far from K*) each scale is within a small
+    factor of the quantity's own norm.
+    """
+    s, g = pt.lqr, pt.lqr.gamma
+    RK, BPA = s.R @ pt.K.detach(), s.B.mT @ pt.P.detach() @ pt.Acl.detach()
+    S = pt.Sigma.detach()
+    return {
+        "E": _n2(RK) + g * _n2(BPA),
+        "grad": 2 * (_n2(RK @ S) + g * _n2(BPA @ S)),
+        "hessian_gn": 2 * _n2(S) * _n2(pt.G.detach()),
+    }
+
+
+def _quantities(pt, W):
+    """The first-order absolute error bounds, with ``W`` the dict of sandwich factors."""
+    s, g = pt.lqr, pt.lqr.gamma
+    eps = torch.finfo(s.dtype).eps
+    P, S, E, Acl, B = (x.detach() for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B))
+    sc = scales(pt)
+    dP, dS = eps * _n2(P), eps * _n2(S)  # backward errors of the two solves
+    dE = g * dP * W["aB"] * W["aA"] + eps * sc["E"]
+    dgrad = 2 * g * dP * W["aB"] * W["aAS"] + 2 * dS * W["fE"] * math.sqrt(W["f"]) + eps * sc["grad"]
+    # Lambda V = -2 B' dP[V] Acl Sigma + (2/gamma) E dSigma[V], both linear in E: its
+    # error from dE (the dominant, squared-condition term), per unit |V|, L and L'
+    dlam = 4 * dE * (2 * W["aB"] * W["aAS"] + 2 * W["fBAS"])
+    dG = g * dP * W["aB"] ** 2
+    dH_gn = 2 * dS * W["f"] * _n2(pt.G.detach()) + 2 * _n2(S) * dG
+    return sc, dE, dgrad, dlam, dH_gn, max(W["a"], W["f"])
+
+
+def _free_factors(pt):
+    """Sandwich factors from the free bound ``cond <= c`` (``W <= c I``): no solve."""
+    c = pt.stein._bound if pt.stein.powers is not None else pt.stein.condition
+    s = pt.lqr
+    B, Acl, S, E = (x.detach() for x in (s.B, pt.Acl, pt.Sigma, pt.E))
+    r = math.sqrt(c)
+    nAS = _n2(Acl @ S)
+    return {"a": c, "f": c, "aB": r * _n2(B), "aA": r * _n2(Acl), "aAS": r * nAS,
+            "fE": r * _n2(E), "fBAS": c * _n2(B) * nAS}
+
+
+def _exact_factors(pt):
+    """Sandwich factors from four extra Stein solves with the powers already computed."""
+    s = pt.lqr
+    B, Acl, S, E = (x.detach() for x in (s.B, pt.Acl, pt.Sigma, pt.E))
+    eye = torch.eye(s.n, dtype=s.dtype, device=s.device)
+    AS = Acl @ S
+    Wf, WB, WX = _plain_solve(pt, torch.stack([eye, B @ B.mT, AS @ AS.mT]), adjoint=False)
+    Wa = _plain_solve(pt, eye, adjoint=True)
+    return {
+        "a": _n2((Wa + Wa.mT) / 2), "f": _n2((Wf + Wf.mT) / 2),
+        "aB": _root_top(B.mT @ Wa @ B), "aA": _root_top(Acl.mT @ Wa @ Acl),
+        "aAS": _root_top(AS.mT @ Wa @ AS), "fE": _root_top(E @ Wf @ E.mT),
+        "fBAS": math.sqrt(_n2(WB) * _n2(WX)),
+    }
+
+
+def _relative(pt, W, lam_norm):
+    sc, dE, dgrad, dlam, dH_gn, cond = _quantities(pt, W)
+    eps = torch.finfo(pt.lqr.dtype).eps
+    g = pt.lqr.gamma
+    f = ESTIMATE_FACTOR
+    sH = sc["hessian_gn"] + g * lam_norm
+    tiny = torch.finfo(pt.lqr.dtype).tiny
+    return {
+        "cost": f * cond * eps,
+        "E": f * dE / max(sc["E"], tiny),
+        "grad": f * dgrad / max(sc["grad"], tiny),
+        "hessian": f * (g * dlam + dH_gn + eps * cond * g * lam_norm) / max(sH, tiny),
+        "condition": cond,
+    }
+
+
+def estimates(pt, exact=True, lam_norm=None):
+    """Estimated relative errors at a :class:`lqrlib.PolicyPoint`, per quantity.
+
+    Parameters
+    ----------
+    pt : PolicyPoint
+    exact : bool
+        Use the four extra solves (``True``) or only the free bound on the
+        condition (``False``: an upper bound of the same estimate, no solve).
+    lam_norm : float, optional
+        ``|Lambda|_2`` if known (it enters the Hessian's scale); 0 by default,
+        which makes the Hessian's estimate conservative.
+
+    Returns
+    -------
+    dict
+        ``cost`` (``ESTIMATE_FACTOR cond eps``; also P and Sigma), ``E`` (the
+        residual and the natural / Gauss-Newton directions), ``grad``,
+        ``hessian`` (also the Hessian-vector products and the Newton
+        direction), each relative to :func:`scales`; and ``condition``.
+    """
+    W = _exact_factors(pt) if exact else _free_factors(pt)
+    return _relative(pt, W, 0.0 if lam_norm is None else lam_norm)
+
+
+_NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "gradient",
+          "hessian": "Hessian (its products, Newton direction)"}
+
+
+def check(pt, what, lam_norm=None):
+    """Warn once per point and quantity if ``estimates(pt)[what]`` exceeds the bound.
+
+    The free bound decides first (no solve); only if it cannot rule a warning
+    out are the four extra solves made (cached on ``pt``).
+    """
+    if not ENABLED:
+        return
+    from .linalg import warn_rtol, _user_stacklevel
+
+    done = pt.__dict__.setdefault("_checked", set())
+    if what in done or "_warned" in pt.__dict__:
+        return
+    done.add(what)
+    bound = warn_rtol(pt.lqr.dtype)
+    lam = 0.0 if lam_norm is None else lam_norm
+    if pt.stein.powers is not None and _relative(pt, _free_factors(pt), lam)[what] <= bound:
+        return
+    if "_exact_W" not in pt.__dict__:
+        pt.__dict__["_exact_W"] = _exact_factors(pt)
+    est = _relative(pt, pt.__dict__["_exact_W"], lam)
+    if est[what] > bound:
+        pt.__dict__["_warned"] = True  # one warning per point, naming every quantity over the bound
+        over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in _NAMES if est[k] > bound)
+        warnings.warn(
+            f"ill-conditioned problem: at this K the estimated relative errors in {pt.lqr.dtype} are: {over} "
+            f"(bound {bound:g}; first-order estimates with the Stein condition {est['condition']:.3g} and the "
+            "actual right-hand sides, relative to the size of the terms that cancel; the contract is stated in "
+            "lqrlib.IllConditionedWarning)",
+            IllConditionedWarning,
+            stacklevel=_user_stacklevel(),
+        )
+
+
+def check_hvp(pt, V, HV):
+    """:func:`check` for Hessian-vector products ``HV = (H + gamma Lambda) V`` (directions ``(..., m, n)``).
+
+    The scale of the Hessian's error is taken from the products themselves:
+    ``gamma |Lambda V| / |V|`` (Frobenius over the batch) stands for ``gamma |Lambda|``.
+    """
+    if not ENABLED or "hessian" in pt.__dict__.get("_checked", ()):
+        return
+    with torch.no_grad():
+        V, HV = V.detach(), HV.detach()
+        nV = float(torch.linalg.vector_norm(V))
+        if nV == 0:
+            return
+        lam_v = HV - 2 * pt.G.detach() @ V @ pt.Sigma.detach()
+        lam = float(torch.linalg.vector_norm(lam_v)) / (pt.lqr.gamma * nV)
+    check(pt, "hessian", lam)
+
+
+def kronecker_solve(T, rhs, what="the Kronecker solve"):
+    """``T^{-1} rhs`` by LU, with the condition estimate ``|T^{-1}(I)|`` from the same factors.
+
+    ``T = I - gamma (M kron M)``; ``T^{-1}`` is a positive map, so its norm on
+    symmetric matrices is ``|T^{-1}(I)|_2`` (exactly), one extra solve of
+    order ``n^2`` with the LU already computed. Warns
+    (:class:`lqrlib.IllConditionedWarning`) when
+    ``ERROR_FACTOR * cond * eps`` exceeds :func:`lqrlib.linalg.warn_rtol`, as
+    :class:`lqrlib.linalg.SteinSolver` does.
+    """
+    from .linalg import ERROR_FACTOR, _user_stacklevel, unvec, vec, warn_rtol
+
+    LU, piv = torch.linalg.lu_factor(T)
+    X = torch.linalg.lu_solve(LU, piv, rhs if rhs.dim() == 2 else rhs.unsqueeze(-1))
+    X = X if rhs.dim() == 2 else X.squeeze(-1)
+    if ENABLED:
+        nn = T.shape[0]
+        n = math.isqrt(nn)
+        eye = torch.eye(n, dtype=T.dtype, device=T.device)
+        with torch.no_grad():
+            W = unvec(torch.linalg.lu_solve(LU.detach(), piv, vec(eye).unsqueeze(-1)).squeeze(-1), n, n)
+        cond = _n2((W + W.mT) / 2)
+        if not math.isfinite(cond):
+            cond = math.inf
+        est = ERROR_FACTOR * cond * torch.finfo(T.dtype).eps
+        bound = warn_rtol(T.dtype)
+        if est > bound:
+            warnings.warn(
+                f"ill-conditioned problem: {what} (an LU of order n^2) has condition at least {cond:.3g} "
+                f"(|T^(-1)(I)|, from its LU factors), so results may carry a relative error up to about "
+                f"{est:.2g} in {T.dtype} (bound {bound:g})",
+                IllConditionedWarning,
+                stacklevel=_user_stacklevel(),
+            )
+    return X
+
+
+def gain_forward_error(lqr, K, P):
+    """Estimated relative forward error of a Riccati gain ``K`` (``|dK| / |K|``).
+
+    The Riccati residual cannot judge ``K*`` when the closed loop at ``K*`` is
+    slow (``q -> 0`` with a marginal mode): the error of ``P`` is then the
+    rounding of the equation amplified by the closed-loop Stein condition
+    ``c = |T*^{-1}(I)|`` at ``K*`` (the Fréchet derivative of the Riccati map at
+    its fixed point is ``T*``). With ``dP`` sandwiched by ``eps |P| W``, the
+    gain ``K = G^{-1} gamma B' P A`` moves by at most
+    ``|G^{-1}| gamma eps |P| (|W^{1/2} B| |W^{1/2} A| + |W^{1/2} B|^2 |K|)``.
+    Returned times :data:`ESTIMATE_FACTOR`, relative to ``|K|`` (or to
+    ``|G^{-1}| gamma |B' P A|`` if that is larger, the size of the terms).
+    """
+    from .linalg import SteinSolver
+
+    g = lqr.gamma
+    eps = torch.finfo(lqr.dtype).eps
+    Acl = lqr.A - lqr.B @ K
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IllConditionedWarning)
+        stein = SteinSolver(Acl, g, warn=False)
+    eye = torch.eye(lqr.n, dtype=lqr.dtype, device=lqr.device)
+    with torch.no_grad():
+        Wa = stein.solve_adjoint(eye)
+    B, A = lqr.B, lqr.A
+    Ginv = _n2(torch.linalg.inv(lqr.R + g * B.mT @ P @ B))
+    aB, aA = _root_top(B.mT @ Wa @ B), _root_top(A.mT @ Wa @ A)
+    dK = Ginv * g * eps * _n2(P) * (aB * aA + aB * aB * _n2(K))
+    size = max(_n2(K), Ginv * g * _n2(B.mT @ P @ A), torch.finfo(lqr.dtype).tiny)
+    return ESTIMATE_FACTOR * dK / size

@@ -45,7 +45,8 @@ import torch
 
 from .errors import IllConditionedWarning
 
-__all__ = ["ENABLED", "ESTIMATE_FACTOR", "scales", "estimates", "check", "kronecker_solve", "gain_forward_error"]
+__all__ = ["ENABLED", "ESTIMATE_FACTOR", "scales", "estimates", "check", "kronecker_solve", "gain_forward_error",
+           "check_hvp", "check_gain"]
 
 #: Switch for the derivative estimates (bench/estimates.py times the library with it off).
 ENABLED = True
@@ -289,21 +290,50 @@ def gain_forward_error(lqr, K, P):
     ``|G^{-1}| gamma eps |P| (|W^{1/2} B| |W^{1/2} A| + |W^{1/2} B|^2 |K|)``.
     Returned times :data:`ESTIMATE_FACTOR`, relative to ``|K|`` (or to
     ``|G^{-1}| gamma |B' P A|`` if that is larger, the size of the terms).
+    When the rows of ``B`` differ in scale by ``2^10`` or more, everything is
+    taken in the row-scaled coordinates ``x = T x~`` (``T`` diagonal, powers
+    of two, from :func:`lqrlib.riccati.optimal_gain`'s fallback), i.e. the
+    error is that of ``K T``, each column of ``K`` weighted by its state's scale.
     """
     from .linalg import SteinSolver
+    from .riccati import _row_scaling
 
     g = lqr.gamma
     eps = torch.finfo(lqr.dtype).eps
-    Acl = lqr.A - lqr.B @ K
+    t = _row_scaling(lqr)
+    A, B, K, P = lqr.A, lqr.B, K.detach(), P.detach()
+    if t.max() / t.min() >= 2.0**10:  # judge K T in the row-scaled coordinates (issue 16, case 5)
+        tt = torch.as_tensor(t, dtype=lqr.dtype, device=lqr.device)
+        A, B, K, P = A * tt[None, :] / tt[:, None], B / tt[:, None], K * tt[None, :], P * tt[:, None] * tt[None, :]
+    Acl = A - B @ K
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IllConditionedWarning)
         stein = SteinSolver(Acl, g, warn=False)
     eye = torch.eye(lqr.n, dtype=lqr.dtype, device=lqr.device)
     with torch.no_grad():
         Wa = stein.solve_adjoint(eye)
-    B, A = lqr.B, lqr.A
     Ginv = _n2(torch.linalg.inv(lqr.R + g * B.mT @ P @ B))
     aB, aA = _root_top(B.mT @ Wa @ B), _root_top(A.mT @ Wa @ A)
     dK = Ginv * g * eps * _n2(P) * (aB * aA + aB * aB * _n2(K))
     size = max(_n2(K), Ginv * g * _n2(B.mT @ P @ A), torch.finfo(lqr.dtype).tiny)
     return ESTIMATE_FACTOR * dK / size
+
+
+def check_gain(lqr, K, P, how="optimal_gain"):
+    """Warn (:class:`lqrlib.IllConditionedWarning`) if :func:`gain_forward_error` exceeds the bound."""
+    if not ENABLED:
+        return
+    from .linalg import _user_stacklevel, warn_rtol
+
+    est = gain_forward_error(lqr, K, P)
+    bound = warn_rtol(lqr.dtype)
+    if est > bound:
+        warnings.warn(
+            f"ill-conditioned problem: {how} returned K* with an estimated relative forward error up to about "
+            f"{est:.2g} in {lqr.dtype} (bound {bound:g}), although its Riccati residual is small: the Riccati "
+            "equation is ill-conditioned at K* (the Stein operator of the closed loop at K*, whose spectral radius "
+            f"rho(sqrt(gamma) (A - B K*)) is {lqr.spectral_radius(K):.12g}, amplifies the rounding of P); the "
+            "contract is stated in lqrlib.IllConditionedWarning",
+            IllConditionedWarning,
+            stacklevel=_user_stacklevel(),
+        )

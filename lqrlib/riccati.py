@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from . import structured
+from . import conditioning, structured
 from ._validation import check_positive_float, check_positive_int
 from .errors import (
     LQRInputError,
@@ -95,6 +95,7 @@ def uncontrollable_modes(lqr, tol=None):
         ``(lam, sigma_min)`` per uncontrollable mode on or outside the unit circle.
     """
     n = lqr.n
+    tol_given = tol
     tol = _pbh_tol(n, lqr.dtype) if tol is None else check_positive_float(tol, "tol")
     A = np.sqrt(lqr.gamma) * _np(lqr.A)
     B = _np(lqr.B)
@@ -112,6 +113,8 @@ def uncontrollable_modes(lqr, tol=None):
             s = np.linalg.svd(M, compute_uv=False)
             if s[-1] <= tol:
                 bad.append((complex(lam), float(s[-1])))
+    if bad and tol_given is None and _scaled_pair_controllable(lqr):  # issue 16 hook (case 5)
+        return []
     return bad
 
 
@@ -136,6 +139,115 @@ def _require_stabilizable(lqr):
         )
 
 
+def _row_scaling(lqr):
+    """Powers of two ``t_i`` that equalize the rows of B (1 for a zero row): ``x = diag(t) x~`` is exact in floats."""
+    B = _np(lqr.B)
+    r = np.abs(B).max(axis=1)
+    return np.where(r > 0, np.exp2(np.round(np.log2(np.where(r > 0, r, 1.0)))), 1.0)
+
+
+def _scaled_pair_controllable(lqr):
+    """PBH on the similar pair ``(T^{-1} A T, T^{-1} B)``, ``T = diag(t)`` from :func:`_row_scaling`.
+
+    Stabilizability is invariant under a state similarity, so a mode that is
+    clearly controllable in either coordinate system is controllable: with
+    ``B = [1e-13, 1]'`` the raw pencil's smallest singular value is rounding
+    level, the scaled one's is of order one.
+    """
+    t = _row_scaling(lqr)
+    if np.all(t == 1):
+        return False
+    A = np.sqrt(lqr.gamma) * (_np(lqr.A) * t[None, :] / t[:, None])
+    B = _np(lqr.B) / t[:, None]
+    n = lqr.n
+    a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
+    Bn = (B / np.linalg.norm(B, 2)).astype(complex)
+    edge = 1 - 10 * torch.finfo(lqr.dtype).eps
+    tol = _pbh_tol(n, lqr.dtype)
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) >= edge:
+            M = np.hstack([(lam * np.eye(n) - A) / a_scale, Bn])
+            if np.linalg.svd(M, compute_uv=False)[-1] <= tol:
+                return False
+    return True
+
+
+def _undetectable_unit_modes(lqr):
+    """Eigenvalues of ``sqrt(gamma) A`` on the unit circle (to rounding) that Q does not observe."""
+    A = np.sqrt(lqr.gamma) * _np(lqr.A)
+    Q = _np(lqr.Q)
+    lam, V = np.linalg.eig(A)
+    tol = 100 * lqr.n * torch.finfo(lqr.dtype).eps
+    q = max(np.linalg.norm(Q, 2), np.finfo(float).tiny)
+    return [complex(l) for l, v in zip(lam, V.T) if abs(abs(l) - 1) <= tol and np.linalg.norm(Q @ v) <= tol * q * np.linalg.norm(v)]
+
+
+def _hewer_from_witness(lqr, A, B, Q, t, steps=60):
+    """Newton-Kleinman (Hewer) iteration on the row-scaled system, from a witness gain.
+
+    ``A, B, Q`` are the row-scaled ``T^{-1} A T``, ``T^{-1} B``, ``T Q T``. The
+    witness is their Riccati gain with ``Q = I`` (any positive definite state
+    weight gives a stabilizing gain); Hewer's iteration converges from any
+    stabilizing gain to the stabilizing solution (Hewer 1971), and in the
+    scaled coordinates its Stein solves are well conditioned. Returns the
+    original coordinates' ``P = T^{-1} P~ T^{-1}`` (numpy), or None.
+    """
+    from .lqr import LQR
+
+    s = np.sqrt(lqr.gamma)
+    try:
+        Pw = scipy.linalg.solve_discrete_are(s * A, s * B, np.eye(lqr.n), _np(lqr.R))
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    eye = np.eye(lqr.n)
+    scaled = LQR(A, B, (Q + Q.T) / 2, _np(lqr.R), eye, eye, lqr.gamma)
+    K = riccati_gain(scaled, torch.as_tensor(Pw, dtype=torch.float64))
+    best = None
+    for _ in range(steps):
+        P = _hewer_step(scaled, K)
+        if P is None or not bool(torch.isfinite(P).all()):
+            break
+        done = best is not None and float(torch.linalg.matrix_norm(P - best)) <= 4 * 2.2e-16 * float(
+            torch.linalg.matrix_norm(P)
+        )
+        best, K = P, riccati_gain(scaled, P)
+        if done:
+            break
+    if best is None:
+        return None
+    Pt = _np(best)
+    return Pt / t[:, None] / t[None, :]
+
+
+def _scaled_dare_or_raise(lqr, exc):
+    """scipy's DARE failed: retry on the row-scaled system, else raise an error that says what is true."""
+    s = np.sqrt(lqr.gamma)
+    t = _row_scaling(lqr)
+    if not np.all(t == 1):
+        A, B, Q = _np(lqr.A) * t[None, :] / t[:, None], _np(lqr.B) / t[:, None], _np(lqr.Q) * t[:, None] * t[None, :]
+        try:
+            Pt = scipy.linalg.solve_discrete_are(s * A, s * B, Q, _np(lqr.R))
+        except (np.linalg.LinAlgError, ValueError):
+            Pt = None
+        if Pt is not None and np.all(np.isfinite(Pt)):
+            return Pt / t[:, None] / t[None, :]  # P = T^{-T} P~ T^{-1}
+        P = _hewer_from_witness(lqr, A, B, Q, t)
+        if P is not None:
+            return P
+    unit = _undetectable_unit_modes(lqr)
+    if unit:
+        raise NoStabilizingGainError(
+            f"the discounted Riccati equation has no stabilizing solution ({exc}): sqrt(gamma) A has the "
+            f"eigenvalue {unit[0]:.6g} on the unit circle that Q does not observe; expected "
+            "(sqrt(gamma) A, Q^(1/2)) to have no unobservable mode on the unit circle"
+        ) from exc
+    raise RiccatiAccuracyError(
+        f"solve_discrete_are failed ({exc}) on this system and on its row-scaled form; the pair is stabilizable "
+        "(PBH test) and no mode of sqrt(gamma) A on the unit circle is unobserved by Q, so a stabilizing "
+        "solution exists: the failure is numerical (badly scaled data); try rescaling the states"
+    ) from exc
+
+
 def riccati_solution(lqr):
     """P of the discounted Riccati equation from ``scipy.linalg.solve_discrete_are``.
 
@@ -143,17 +255,17 @@ def riccati_solution(lqr):
     ------
     NoStabilizingGainError
         If no gamma-stabilizing gain exists, or the Riccati equation has no
-        stabilizing solution (e.g. an undetectable mode on the unit circle).
+        stabilizing solution (a mode on the unit circle that Q does not observe).
+    RiccatiAccuracyError
+        If scipy fails on the system and on its row-scaled form although a
+        stabilizing solution exists (the failure is then numerical).
     """
     _require_stabilizable(lqr)
     s = np.sqrt(lqr.gamma)
     try:
         P = scipy.linalg.solve_discrete_are(s * _np(lqr.A), s * _np(lqr.B), _np(lqr.Q), _np(lqr.R))
     except (np.linalg.LinAlgError, ValueError) as exc:
-        raise NoStabilizingGainError(
-            f"the discounted Riccati equation has no stabilizing solution ({exc}); "
-            "expected (sqrt(gamma) A, Q^(1/2)) to be detectable"
-        ) from exc
+        P = _scaled_dare_or_raise(lqr, exc)  # issue 16 hook (case 5): a true message
     return _to(lqr, (P + P.T) / 2)
 
 
@@ -320,4 +432,5 @@ def optimal_gain(lqr, method="riccati", return_value_matrix=False, **kwargs):
     else:
         raise LQRInputError(f"method must be 'riccati' or 'value_iteration', got {method!r}")
     K = riccati_gain(lqr, P)
+    conditioning.check_gain(lqr, K, P)  # issue 16 hook: K*'s forward error, which the residual cannot judge
     return (K, P) if return_value_matrix else K

@@ -91,10 +91,34 @@ def _scale(t):
     return max(1.0, float(t.abs().max())) if t.numel() else 1.0
 
 
+def _own_scale(t):
+    """``max |t_ij|``: tolerances are relative to the matrix's own size, whatever it is (issue 16, case 6)."""
+    return float(t.abs().max()) if t.numel() else 0.0
+
+
+def _equilibrated_min_eig(t):
+    """Smallest eigenvalue of ``D t D``, ``D = diag(t_ii)^(-1/2)``: definiteness without a scale.
+
+    ``D`` uses ``|t_ii|``, so a negative diagonal entry becomes ``-1`` (``t`` is
+    then indefinite, exactly); a zero one is scaled as if it were ``eps^2 max |t_ii|``, so
+    a non-zero coupling of it shows as a large negative eigenvalue. Since
+    ``|t_ij| <= (t_ii t_jj)^(1/2)`` for a PSD matrix, ``D t D`` has unit
+    diagonal, entries of size at most one and the same inertia as ``t``
+    (Sylvester), so its eigenvalues are judged against rounding (``100 n eps``)
+    whatever the scaling of ``t``, even a diagonal one such as ``diag(1e12, 1e-12)``.
+    """
+    d = torch.diagonal(t).abs()
+    dmax = float(d.max())
+    if dmax == 0:
+        return -_own_scale(t)  # zero diagonal: PSD only if t == 0 (then 0)
+    r = torch.rsqrt(torch.clamp(d, min=torch.finfo(t.dtype).eps ** 2 * dmax))
+    return float(torch.linalg.eigvalsh(r[:, None] * t * r[None, :]).min())
+
+
 def check_symmetric(t, name):
     """Raise unless ``t`` is symmetric to a relative tolerance; return (t + t')/2."""
     asym = float((t - t.T).abs().max()) if t.numel() else 0.0
-    if asym > _rtol(SYM_RTOL, t) * _scale(t):
+    if asym > _rtol(SYM_RTOL, t) * _own_scale(t):
         raise LQRInputError(
             f"{name} must be symmetric; max |{name} - {name}'| = {asym:.3g}"
         )
@@ -103,15 +127,20 @@ def check_symmetric(t, name):
 
 def check_psd(t, name, strict=False):
     """Raise unless symmetric ``t`` is positive semidefinite (definite if ``strict``)."""
-    lam_min = float(torch.linalg.eigvalsh(t).min()) if t.numel() else 0.0
-    tol = _rtol(PSD_RTOL, t) * _scale(t)
-    if strict and lam_min <= tol:
+    if not t.numel():
+        return
+    lam_min = float(torch.linalg.eigvalsh(t).min())
+    lam_eq = _equilibrated_min_eig(t)  # scale-free (issue 16, case 6)
+    tol = 100 * t.shape[0] * torch.finfo(t.dtype).eps
+    if strict and lam_eq <= tol:
         raise LQRInputError(
-            f"{name} must be positive definite; its smallest eigenvalue is {lam_min:.3g}"
+            f"{name} must be positive definite; its smallest eigenvalue is {lam_min:.3g} "
+            f"({lam_eq:.3g} after scaling its diagonal to one, expected > {tol:.2g})"
         )
-    if not strict and lam_min < -tol:
+    if not strict and lam_eq < -tol:
         raise LQRInputError(
-            f"{name} must be positive semidefinite; its smallest eigenvalue is {lam_min:.3g}"
+            f"{name} must be positive semidefinite; its smallest eigenvalue is {lam_min:.3g} "
+            f"({lam_eq:.3g} after scaling its diagonal to one, expected >= -{tol:.2g})"
         )
 
 
@@ -132,8 +161,8 @@ def check_gamma(gamma):
     gamma = float(gamma)
     if not math.isfinite(gamma) or not 0.0 < gamma < 1.0:
         raise LQRInputError(
-            f"gamma must lie in the open interval (0, 1), got {gamma}; "
-            "with additive noise and gamma = 1 the cost diverges"
+            f"gamma must lie in the open interval (0, 1), got {gamma}"
+            + ("; with additive noise and gamma = 1 the cost diverges" if gamma >= 1 else "")
         )
     return gamma
 

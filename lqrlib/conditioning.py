@@ -285,38 +285,61 @@ def gain_forward_error(lqr, K, P):
     slow (``q -> 0`` with a marginal mode): the error of ``P`` is then the
     rounding of the equation amplified by the closed-loop Stein condition
     ``c = |T*^{-1}(I)|`` at ``K*`` (the Fréchet derivative of the Riccati map at
-    its fixed point is ``T*``). With ``dP`` sandwiched by ``eps |P| W``, the
-    gain ``K = G^{-1} gamma B' P A`` moves by at most
-    ``|G^{-1}| gamma eps |P| (|W^{1/2} B| |W^{1/2} A| + |W^{1/2} B|^2 |K|)``.
-    Returned times :data:`ESTIMATE_FACTOR`, relative to ``|K|`` (or to
-    ``|G^{-1}| gamma |B' P A|`` if that is larger, the size of the terms).
-    When the rows of ``B`` differ in scale by ``2^10`` or more, everything is
-    taken in the row-scaled coordinates ``x = T x~`` (``T`` diagonal, powers
-    of two, from :func:`lqrlib.riccati.optimal_gain`'s fallback), i.e. the
-    error is that of ``K T``, each column of ``K`` weighted by its state's scale.
+    its fixed point is ``T*``). A rounding residual ``eps D Z D`` of the
+    equation (``D = diag(P_ii)^(1/2)``: rounding is relative to the entries,
+    and ``|P_ij| <= (P_ii P_jj)^(1/2)``) moves P by ``dP = T*^{-1}(eps D Z D)`` and the gain by
+    ``dK = G^{-1} gamma B' dP (A - B K*)`` (first order). ``Z`` is drawn at
+    random (three symmetric samples, ``|Z|_2 = 1``, fixed seed: small-sample
+    statistical condition estimation, Kenney and Laub 1994), since a
+    worst-case sandwich bound would be off by ``cond^(1/2)`` for a slow mode
+    that B does not reach. The largest ``|dK|``, times
+    :data:`ESTIMATE_FACTOR`, is returned relative to ``|K|`` (or to
+    ``|G^{-1} gamma B' P A|`` if that is larger, the size of the terms).
+    When the rows of ``B`` differ in scale by ``2^10`` or more, the same
+    estimate is also made in the row-scaled coordinates ``x = T x~`` (``T``
+    diagonal, powers of two, as in :func:`lqrlib.riccati.optimal_gain`'s
+    fallback; the error of ``K T``, each column of ``K`` weighted by its
+    state's scale), and the smaller of the two is returned.
     """
-    from .linalg import SteinSolver
     from .riccati import _row_scaling
 
-    g = lqr.gamma
-    eps = torch.finfo(lqr.dtype).eps
     t = _row_scaling(lqr)
     A, B, K, P = lqr.A, lqr.B, K.detach(), P.detach()
-    if t.max() / t.min() >= 2.0**10:  # judge K T in the row-scaled coordinates (issue 16, case 5)
+    est = _gain_error(lqr, A, B, K, P)
+    if t.max() / t.min() >= 2.0**10:  # issue 16, case 5
         tt = torch.as_tensor(t, dtype=lqr.dtype, device=lqr.device)
-        A, B, K, P = A * tt[None, :] / tt[:, None], B / tt[:, None], K * tt[None, :], P * tt[:, None] * tt[None, :]
+        scaled = A * tt[None, :] / tt[:, None], B / tt[:, None], K * tt[None, :], P * tt[:, None] * tt[None, :]
+        est = min(est, _gain_error(lqr, *scaled))
+    return est
+
+
+def _gain_error(lqr, A, B, K, P, samples=3):
+    from .errors import NotStabilizingError
+    from .linalg import SteinSolver
+
+    g, n = lqr.gamma, lqr.n
+    eps = torch.finfo(lqr.dtype).eps
     Acl = A - B @ K
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IllConditionedWarning)
-        stein = SteinSolver(Acl, g, warn=False)
-    eye = torch.eye(lqr.n, dtype=lqr.dtype, device=lqr.device)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", IllConditionedWarning)
+            stein = SteinSolver(Acl, g, warn=False)
+    except NotStabilizingError:  # the closed loop is not known to be stable in these coordinates
+        return math.inf
+    # small-sample statistical condition estimation (Kenney and Laub 1994): the rounding
+    # residual of P taken as eps |P| Z, Z random symmetric with |Z|_2 = 1 (fixed seed)
+    gen = torch.Generator(device="cpu").manual_seed(0)
+    Z = torch.randn(samples, n, n, generator=gen, dtype=torch.float64).to(dtype=lqr.dtype, device=lqr.device)
+    Z = Z + Z.mT
+    Z = Z / torch.linalg.matrix_norm(Z, 2)[:, None, None]
+    d = torch.sqrt(torch.diagonal(P).abs().clamp(min=torch.finfo(lqr.dtype).tiny))
     with torch.no_grad():
-        Wa = stein.solve_adjoint(eye)
-    Ginv = _n2(torch.linalg.inv(lqr.R + g * B.mT @ P @ B))
-    aB, aA = _root_top(B.mT @ Wa @ B), _root_top(A.mT @ Wa @ A)
-    dK = Ginv * g * eps * _n2(P) * (aB * aA + aB * aB * _n2(K))
-    size = max(_n2(K), Ginv * g * _n2(B.mT @ P @ A), torch.finfo(lqr.dtype).tiny)
-    return ESTIMATE_FACTOR * dK / size
+        dP = stein.solve_adjoint(d[:, None] * Z * d[None, :])
+    G = lqr.R + g * B.mT @ P @ B
+    dK = torch.linalg.solve(G, g * B.mT @ dP @ Acl)  # dK = G^{-1} gamma B' dP Acl*, first order
+    err = eps * max(_n2(x) for x in dK)
+    size = max(_n2(K), _n2(torch.linalg.solve(G, g * B.mT @ P @ A)), torch.finfo(lqr.dtype).tiny)
+    return ESTIMATE_FACTOR * err / size
 
 
 def check_gain(lqr, K, P, how="optimal_gain"):

@@ -5,13 +5,11 @@ Hessian of Valaei, Bahari Kordabad and Soudjani (2026), in two
 implementations (the paper's Kronecker forms and O(n^3) structured solves),
 with the optimizers, test systems and experiment protocols of the book.
 
-Accuracy contract: every returned value has a relative error below 1e-6 in
-float64 (1e-2 in float32), or lqrlib emits one
-:class:`IllConditionedWarning` that says why it may not (the closed loop is
-near the discount boundary or strongly non-normal); errors name what failed
-(:class:`NotStabilizingError`, :class:`NoStabilizingGainError`,
-:class:`RiccatiAccuracyError`). Half precision is refused. See
-:class:`lqrlib.linalg.SteinSolver` and the book's accuracy chapter.
+Accuracy contract: every returned value is accurate (1e-6 relative in
+float64, 1e-2 in float32, measured against the size of the terms that cancel
+in it), or lqrlib emits :class:`IllConditionedWarning`, or it raises a clear
+and true error; the contract is stated in full in the docstring of
+:class:`IllConditionedWarning`. Half precision is refused.
 """
 
 from .errors import (

@@ -45,8 +45,18 @@ import torch
 
 from .errors import IllConditionedWarning
 
-__all__ = ["ENABLED", "ESTIMATE_FACTOR", "scales", "estimates", "check", "kronecker_solve", "gain_forward_error",
-           "check_hvp", "check_gain"]
+__all__ = [
+    "ENABLED",
+    "ESTIMATE_FACTOR",
+    "check",
+    "check_gain",
+    "check_hvp",
+    "contract_errors",
+    "estimates",
+    "gain_forward_error",
+    "kronecker_solve",
+    "scales",
+]
 
 #: Switch for the derivative estimates (bench/estimates.py times the library with it off).
 ENABLED = True
@@ -104,7 +114,7 @@ def _quantities(pt, W):
     """The first-order absolute error bounds, with ``W`` the dict of sandwich factors."""
     s, g = pt.lqr, pt.lqr.gamma
     eps = torch.finfo(s.dtype).eps
-    P, S, E, Acl, B = (x.detach() for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B))
+    P, S = pt.P.detach(), pt.Sigma.detach()
     sc = scales(pt)
     dP, dS = eps * _n2(P), eps * _n2(S)  # backward errors of the two solves
     dE = g * dP * W["aB"] * W["aA"] + eps * sc["E"]
@@ -197,7 +207,7 @@ def check(pt, what, lam_norm=None):
     """
     if not ENABLED:
         return
-    from .linalg import warn_rtol, _user_stacklevel
+    from .linalg import _user_stacklevel, warn_rtol
 
     done = pt.__dict__.setdefault("_checked", set())
     if what in done or "_warned" in pt.__dict__:
@@ -360,3 +370,61 @@ def check_gain(lqr, K, P, how="optimal_gain"):
             IllConditionedWarning,
             stacklevel=_user_stacklevel(),
         )
+
+
+def contract_errors(lqr, K, ref, dtype=torch.float64):
+    """Errors of lqrlib at ``K`` as the contract measures them, next to their estimates.
+
+    ``ref`` is the mpmath oracle's dict (:func:`lqrlib.kronecker.reference`).
+    The problem is rounded to ``dtype`` first. Each error is
+    ``|x - x_ref|_F`` divided by the contract's scale (:func:`scales`, spectral
+    norms, computed by lqrlib; the cost's and P's own norm). Warnings are caught
+    and reported, not re-emitted.
+
+    Returns
+    -------
+    dict
+        ``cost``, ``grad``, ``hessian``, ``hvp`` (the all-ones direction) errors;
+        ``est_cost``, ``est_grad``, ``est_hessian`` (:func:`estimates`, with
+        ``|Lambda|``); ``plain_grad`` (relative to ``|grad_ref|``); ``condition``;
+        ``warned``.
+    """
+    import numpy as np
+
+    from .lqr import LQR
+
+    low = LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma)
+    Kl = torch.as_tensor(K).to(dtype)
+
+    def diff(x, r):
+        x = np.asarray(x.detach().double().cpu().numpy(), dtype=float)
+        return float(np.linalg.norm(x - r))
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        pt = low.at(Kl)
+        cost, grad, hess = pt.cost, pt.grad, pt.hessian
+        ones = torch.ones(low.m * low.n, dtype=dtype)
+        hv = pt.hvp(ones)
+        lam = float(torch.linalg.matrix_norm(pt.transition_term.detach().double(), 2))
+        sc = scales(pt)
+        est = estimates(pt, lam_norm=lam)
+    warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)
+    for w in caught:
+        if not issubclass(w.category, IllConditionedWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    g = lqr.gamma
+    s_h = sc["hessian_gn"] + g * lam
+    href = ref["hessian"]
+    return {
+        "cost": abs(float(cost) - ref["cost"]) / abs(ref["cost"]),
+        "grad": diff(grad, ref["grad"]) / sc["grad"],
+        "plain_grad": diff(grad, ref["grad"]) / float(np.linalg.norm(ref["grad"])),
+        "hessian": diff(hess, href) / s_h,
+        "hvp": diff(hv, href @ np.ones(href.shape[0])) / (s_h * math.sqrt(href.shape[0])),
+        "est_cost": est["cost"],
+        "est_grad": est["grad"],
+        "est_hessian": est["hessian"],
+        "condition": est["condition"],
+        "warned": warned,
+    }

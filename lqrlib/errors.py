@@ -3,7 +3,7 @@
 Every error is a subclass of :class:`ValueError`, so callers that only care
 about "bad input" can catch that one class. The one warning class,
 :class:`IllConditionedWarning`, says that a returned value may be less
-accurate than the documented bound (see :mod:`lqrlib.linalg`).
+accurate than the documented bound; its docstring states lqrlib's accuracy contract.
 """
 
 __all__ = [
@@ -50,11 +50,41 @@ class RiccatiAccuracyError(LQRInputError):
 class IllConditionedWarning(UserWarning):
     """The problem is so ill-conditioned that a returned value may be inaccurate.
 
-    Emitted when the estimated relative error of what lqrlib returns exceeds
-    :data:`lqrlib.linalg.WARN_RTOL` for the dtype (1e-6 in float64, 1e-2 in
-    float32). The estimate is ``cond * eps`` with ``cond`` the norm of the
-    inverse Stein operator of the closed loop (see
-    :attr:`lqrlib.linalg.SteinSolver.condition`); it grows like
-    ``1 / (1 - rho(sqrt(gamma) Acl))`` near the discount boundary and like the
-    square of the transient growth for non-normal closed loops.
+    **The accuracy contract of lqrlib** (stated here once; everything else refers here).
+    Every value lqrlib returns is accurate, or this warning is emitted, or a
+    clear and true error is raised (:class:`LQRInputError` and its subclasses).
+    *Accurate* means a relative error below :data:`lqrlib.linalg.WARN_RTOL`
+    for the dtype (1e-6 in float64, 1e-2 in float32) against the exact answer
+    to the problem exactly as stored in floating point, where the error of a
+    quantity is measured relative to *the size of the terms that cancel in
+    it* (:func:`lqrlib.conditioning.scales`):
+
+    * P, Sigma and the cost (no cancellation): relative to their own norm;
+    * the residual ``E = R K - gamma B' P Acl`` and the directions built from
+      it (natural ``-2 E``, Gauss-Newton ``-G^{-1} E``): relative to
+      ``|R K| + gamma |B' P Acl|``;
+    * the gradient ``2 E Sigma``: relative to
+      ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)``; at K* the gradient
+      vanishes and only this scale is meaningful (its own relative error is
+      rounding noise there);
+    * the Hessian ``2 Sigma kron G + gamma Lambda``, its products and the
+      Newton direction: relative to ``2 |Sigma| |G| + gamma |Lambda|``;
+    * K* from :func:`lqrlib.riccati.optimal_gain`: relative to ``|K*|``.
+
+    Far from K* each scale is within a small factor of the quantity's own
+    norm, so there the contract is the plain relative error.
+
+    The warning is emitted when an *estimate* of that error exceeds the
+    bound: ``ERROR_FACTOR * cond * eps`` for P, Sigma and the cost, ``cond``
+    the norm of the inverse Stein operator of the closed loop
+    (:attr:`lqrlib.linalg.SteinSolver.condition`, or from the LU of the
+    literal path, :func:`lqrlib.conditioning.kronecker_solve`); first-order
+    estimates with the actual right-hand sides for E, the gradient and the
+    Hessian (:func:`lqrlib.conditioning.estimates`: they grow like ``cond^2 eps``
+    when Q or the noise does not see a slow mode); and a statistical estimate
+    of the closed-loop Stein condition's effect on K*
+    (:func:`lqrlib.conditioning.gain_forward_error`), which a small Riccati
+    residual cannot replace. Estimates may be pessimistic; they are not meant
+    to be below the error. The book's accuracy chapter measures errors
+    against estimates on these problem families.
     """

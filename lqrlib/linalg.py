@@ -290,7 +290,8 @@ class SteinSolver:
     backward is differentiable again, so autograd Hessians work). Only when
     the Schur form confirms ``rho(F) >= 1`` does it raise.
 
-    **Accuracy contract.** :attr:`condition` estimates
+    **Accuracy** (the contract is stated in :class:`lqrlib.IllConditionedWarning`).
+    :attr:`condition` estimates
     ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (exact in the spectral norm on
     symmetric right-hand sides, since ``T^{-1}`` is a positive map); it is
     about ``1 / (1 - rho^2)`` for a normal ``F`` and at least

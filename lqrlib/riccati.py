@@ -27,15 +27,15 @@ from .errors import (
 from .linalg import SteinSolver, spectral_radius
 
 __all__ = [
-    "optimal_gain",
-    "riccati_solution",
-    "riccati_residual",
-    "riccati_gain",
-    "value_iteration",
     "is_stabilizable",
-    "uncontrollable_modes",
+    "optimal_gain",
     "polish",
     "residual_tolerance",
+    "riccati_gain",
+    "riccati_residual",
+    "riccati_solution",
+    "uncontrollable_modes",
+    "value_iteration",
 ]
 
 
@@ -319,9 +319,27 @@ def residual_tolerance(lqr):
     return max(1e-8, 1e3 * torch.finfo(lqr.dtype).eps)
 
 
+def _raise_dare_not_stabilizing(lqr, rho):
+    unit = _undetectable_unit_modes(lqr)
+    if unit:
+        raise NoStabilizingGainError(
+            "the discounted Riccati equation has no stabilizing solution: sqrt(gamma) A has the eigenvalue "
+            f"{unit[0]:.6g} on the unit circle that Q does not observe (solve_discrete_are's gain leaves "
+            f"rho(sqrt(gamma) (A - B K)) = {rho:.6g}); expected (sqrt(gamma) A, Q^(1/2)) to have no unobservable "
+            "mode on the unit circle"
+        )
+    raise RiccatiAccuracyError(
+        f"solve_discrete_are returned a Riccati solution whose gain is not gamma-stabilizing "
+        f"(rho(sqrt(gamma) (A - B K)) = {rho:.6g}, expected < 1) although the pair is stabilizable and no mode on "
+        "the unit circle is unobserved; the failure is numerical (this does not mean that no stabilizing gain exists)"
+    )
+
+
 def _check_stabilizing_solution(lqr, P, how):
     K = riccati_gain(lqr, P)
     rho = lqr.gamma**0.5 * spectral_radius(lqr.A - lqr.B @ K)
+    if not rho < 1 and how != "value iteration":
+        _raise_dare_not_stabilizing(lqr, rho)  # issue 16 hook: a true message for the Riccati method
     if not rho < 1:
         raise RiccatiAccuracyError(
             f"{how} converged to a Riccati solution whose gain is not gamma-stabilizing "

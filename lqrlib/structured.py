@@ -13,9 +13,9 @@ Two ideas replace the dense Kronecker solves of :mod:`lqrlib.kronecker`:
   float64, 84 in float32), it falls back to ``mn`` batched directional
   solves that share one set of powers (``O(m n^4)``).
 
-Accuracy: see :class:`lqrlib.linalg.SteinSolver` for the contract (relative
-error below ``ERROR_FACTOR * condition * eps``, or an
-:class:`lqrlib.IllConditionedWarning`); the eigenbasis contraction adds at
+Accuracy: the contract is stated in :class:`lqrlib.IllConditionedWarning`
+(estimates: :class:`lqrlib.linalg.SteinSolver` for P and Sigma,
+:mod:`lqrlib.conditioning` for E, the gradient and the Hessian); the eigenbasis contraction adds at
 most ``EIG_ERROR_FACTOR * cond * eps`` (4.4e-11 in float64, 2e-4 in float32).
 
 Notation: ``Acl = A - B K``; ``E = R K - gamma B' P Acl`` is the m x n
@@ -160,7 +160,7 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     """
     m, n = E.shape
     lam, U = torch.linalg.eig(Acl)
-    if float(torch.linalg.cond(U)) > cond_limit(E.dtype, cond_max):
+    if float(torch.linalg.cond(U.detach())) > cond_limit(E.dtype, cond_max):  # detach: no requires_grad warning
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
     c = U.dtype
     Uinv = torch.linalg.inv(U)

@@ -1,85 +1,33 @@
-"""Numerics that never lie (issue 10): every answer accurate, or a warning or an error that says why.
+"""The Stein solves and the warning contract (issue 10; the derivative estimates of issue 16).
 
-One test class per case of the issue, each on several instances of our own,
-against independent references: the literal Kronecker solve in mpmath at 50
-to 60 digits (:func:`lqrlib.kronecker.reference`), a Newton-Kleinman
-iteration in mpmath for K*, or facts (a gain that stabilizes, a grid of gains
-that does not).
+Against the literal Kronecker solve in mpmath at 50 to 60 digits
+(:func:`lqrlib.kronecker.reference`); the contract is stated in
+:class:`lqrlib.IllConditionedWarning`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
 import warnings
 
-import mpmath
 import numpy as np
 import pytest
 import torch
+from numerics_helpers import I2, no_warning, rel
 
 from lqrlib import (
     LQR,
     IllConditionedWarning,
-    LQRInputError,
-    NoStabilizingGainError,
     NotStabilizingError,
-    RiccatiAccuracyError,
     SteinSolver,
+    conditioning,
     kronecker,
     structured,
     systems,
 )
 from lqrlib.linalg import ERROR_FACTOR, solve_stein_kronecker, warn_rtol
-from lqrlib.riccati import is_stabilizable, riccati_residual, uncontrollable_modes, value_iteration
 
-I2 = np.eye(2)
-
-
-def rel(x, ref):
-    x = x.detach().double().numpy() if isinstance(x, torch.Tensor) else np.asarray(x, dtype=float)
-    return float(np.linalg.norm(x - ref) / np.linalg.norm(ref))
-
-
-@contextlib.contextmanager
-def no_warning():
-    """Turn IllConditionedWarning into an error inside the block."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", IllConditionedWarning)
-        yield
-
-
-def mp_optimal_gain(lqr, K0, dps=50, steps=40):
-    """K* by Newton-Kleinman (Hewer) in mpmath from a stabilizing K0: an oracle independent of scipy."""
-    n, m = lqr.n, lqr.m
-    with mpmath.workdps(dps):
-        mp = mpmath.mp
-
-        def M(t):
-            a = np.asarray(t.detach().double().numpy() if isinstance(t, torch.Tensor) else t, dtype=float)
-            return mp.matrix([[mp.mpf(float(x)) for x in row] for row in a])
-
-        g = mp.mpf(lqr.gamma)
-        A, B, Q, R, K = M(lqr.A), M(lqr.B), M(lqr.Q), M(lqr.R), M(K0)
-        for _ in range(steps):
-            Acl = A - B * K
-            T = mp.eye(n * n)
-            for i in range(n):
-                for j in range(n):
-                    for k in range(n):
-                        for l in range(n):
-                            T[i * n + k, j * n + l] -= g * Acl[j, i] * Acl[l, k]
-            C = Q + K.T * R * K
-            v = mp.lu_solve(T, mp.matrix([C[i, k] for i in range(n) for k in range(n)]))
-            P = mp.matrix(n, n)
-            for i in range(n):
-                for k in range(n):
-                    P[i, k] = v[i * n + k]
-            K = mp.inverse(R + g * B.T * P * B) * (g * B.T * P * A)
-        return np.array([[float(K[i, j]) for j in range(n)] for i in range(m)])
-
-
-# -- case 1: stabilizing gains that doubling cannot handle --------------------------
+# -- issue 10, case 1: stabilizing gains that doubling cannot handle ----------------------
 
 
 class TestNonNormalClosedLoops:
@@ -103,7 +51,9 @@ class TestNonNormalClosedLoops:
     def test_stabilizing_gain_is_evaluated_not_refused(self, seed, direction):
         """random_system(30, 1, seed), K = K* + t D with rho(sqrt(gamma) Acl) = 0.967."""
         lqr = systems.random_system(30, 1, seed)
-        K_star = lqr.optimal_gain()
+        # K* itself is judged ill-conditioned (closed-loop Stein condition ~1e15 at K*): issue 16, case 4
+        with pytest.warns(IllConditionedWarning, match=r"K\* with an estimated relative forward error"):
+            K_star = lqr.optimal_gain()
         D = torch.randn(K_star.shape, generator=torch.Generator().manual_seed(100 * seed + direction), dtype=torch.float64)
         lo, hi = 0.0, 1e-6  # bisect t so that the spectral radius is 0.967
         for _ in range(60):
@@ -162,7 +112,7 @@ class TestNonNormalClosedLoops:
             SteinSolver(bad.closed_loop(K), bad.gamma, method="schur")
 
 
-# -- case 2: the eigenbasis contraction of Lambda in float32 ------------------------
+# -- issue 10, case 2: the eigenbasis contraction of Lambda in float32 --------------------
 
 
 class TestEigenbasisThreshold:
@@ -192,112 +142,7 @@ class TestEigenbasisThreshold:
         assert structured.cond_limit(torch.float32) < cond_w <= structured.cond_limit(torch.float64)
 
 
-# -- case 3: value iteration that converges to a non-stabilizing solution ------------
-
-
-class TestValueIteration:
-    CASES = [
-        (np.diag([1.2, 0.5]), I2, np.diag([0.0, 1.0])),
-        (np.diag([1.5, 0.3]), np.array([[1.0], [1.0]]), np.diag([0.0, 2.0])),
-        (np.array([[1.1, 0.0, 0.0], [0.0, 0.2, 1.0], [0.0, 0.0, 0.4]]), np.eye(3)[:, :2], np.diag([0.0, 1.0, 1.0])),
-    ]
-
-    @pytest.mark.parametrize("A, B, Q", CASES)
-    def test_unobserved_unstable_mode_raises(self, A, B, Q):
-        n, m = B.shape
-        lqr = LQR(A, B, Q, np.eye(m), np.eye(n), np.eye(n), 0.9)
-        with pytest.raises(RiccatiAccuracyError, match=r"not gamma-stabilizing.*method='riccati'"):
-            lqr.optimal_gain(method="value_iteration")
-        # the stabilizing solution exists, and the Riccati method returns it
-        K = lqr.optimal_gain()
-        assert lqr.spectral_radius(K) < 1
-        np.testing.assert_allclose(K.numpy(), mp_optimal_gain(lqr, K), rtol=1e-9, atol=1e-12)
-        assert not issubclass(RiccatiAccuracyError, NoStabilizingGainError)
-
-    @pytest.mark.parametrize("A", [np.diag([0.8, 0.5]), np.array([[0.5, 1.0], [0.0, -0.3]])])
-    def test_zero_state_weight(self, A):
-        """Q = 0 with a stable A: P = 0 and K = 0 (no 0/0)."""
-        lqr = LQR(A, I2, 0 * I2, I2, I2, I2, 0.9)
-        P = value_iteration(lqr)
-        assert float(P.abs().max()) == 0.0
-        assert float(lqr.optimal_gain(method="value_iteration").abs().max()) == 0.0
-        assert float(lqr.optimal_gain().abs().max()) < 1e-14
-
-
-# -- case 4: expensive control ---------------------------------------------------------
-
-
-class TestExpensiveControl:
-    @pytest.mark.parametrize("R", [1e10, 1e12, 1e14])
-    @pytest.mark.parametrize("B", [[[1.0], [1.0]], [[1.0], [0.3]]])
-    def test_gain_accurate_and_no_false_claim(self, R, B):
-        lqr = LQR(np.diag([1.2, 0.5]), B, I2, [[R]], I2, I2, 0.9)
-        K, P = lqr.optimal_gain(return_value_matrix=True)
-        assert lqr.spectral_radius(K) < 1
-        assert riccati_residual(lqr, P) < 1e-12
-        ref = mp_optimal_gain(lqr, K)
-        assert abs(K[0, 0].item() - ref[0, 0]) <= 1e-9 * abs(ref[0, 0])
-        # the tiny entry is right relative to the gain's size (it is rounding-level there)
-        assert float(np.abs(K.numpy() - ref).max()) <= 1e-9 * float(np.abs(ref).max())
-        # the same problem scaled (Q / R, R = 1) has the same gain
-        scaled = LQR(np.diag([1.2, 0.5]), B, I2 / R, [[1.0]], I2, I2, 0.9)
-        np.testing.assert_allclose(scaled.optimal_gain().numpy(), K.numpy(), rtol=1e-8, atol=1e-10 * float(K.abs().max()))
-
-    def test_inaccurate_solver_is_named(self):
-        """random_system(30, 1, 1): scipy's DARE is far off and no Hewer step can repair it."""
-        lqr = systems.random_system(30, 1, 1)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", IllConditionedWarning)
-            with pytest.raises(RiccatiAccuracyError, match=r"Riccati residual.*does not mean that no stabilizing gain exists"):
-                lqr.optimal_gain()
-
-
-# -- case 5: stabilizability relative to the data's scale ------------------------------
-
-
-class TestStabilizability:
-    @pytest.mark.parametrize("b1", [1e-9, 1e-12, 1e-6])
-    def test_tiny_input_column_is_controllable(self, b1):
-        lqr = LQR(np.diag([1.2, 0.5]), [[b1], [1.0]], I2, [[1.0]], I2, I2, 0.9)
-        assert is_stabilizable(lqr)
-        # a gain of order 1 / b1 stabilizes, as the test must then admit
-        assert lqr.is_stabilizing(np.array([[0.3 / b1, 0.0]]))
-        K = lqr.optimal_gain()
-        assert lqr.spectral_radius(K) < 1
-        np.testing.assert_allclose(K.numpy(), mp_optimal_gain(lqr, K), rtol=1e-6)
-
-    @pytest.mark.parametrize("gap", [1e-10, 1e-6, 1e-3])
-    def test_stable_uncontrollable_mode_needs_no_control(self, gap):
-        lam = (1 - gap) / math.sqrt(0.9)
-        lqr = LQR(np.diag([lam, 0.5]), [[0.0], [1.0]], I2, [[1.0]], I2, I2, 0.9)
-        assert is_stabilizable(lqr)
-        K = lqr.optimal_gain()
-        assert lqr.is_stabilizing(K)
-
-    @pytest.mark.parametrize(
-        "A, B, lam",
-        [
-            (np.diag([1.2, 0.5]), [[0.0], [1.0]], 1.2),
-            (np.diag([0.5, 2.0, 0.1]), [[1.0], [0.0], [1.0]], 2.0),
-            (np.diag([1.0 / math.sqrt(0.9), 0.3]), [[0.0], [1.0]], 1.0 / math.sqrt(0.9)),
-        ],
-    )
-    def test_uncontrollable_unstable_mode_is_named(self, A, B, lam):
-        n = A.shape[0]
-        lqr = LQR(A, B, np.eye(n), [[1.0]], np.eye(n), np.eye(n), 0.9)
-        bad = uncontrollable_modes(lqr)
-        assert len(bad) == 1 and abs(bad[0][0] - math.sqrt(0.9) * lam) < 1e-12
-        expected = f"{math.sqrt(0.9) * lam:.6g}".replace(".", r"\.")
-        with pytest.raises(NoStabilizingGainError, match=rf"uncontrollable mode with eigenvalue \(?{expected}"):
-            lqr.optimal_gain()
-        # and indeed no gain on a grid stabilizes
-        grid = np.linspace(-20, 20, 9)
-        for k in grid:
-            Kg = np.full((1, n), k)
-            assert not lqr.is_stabilizing(Kg)
-
-
-# -- case 6: the discount boundary: warn when the answer may be inaccurate ---------------
+# -- issue 10, case 6 and issue 16: warn when the answer may be inaccurate ---------------
 
 
 class TestIllConditionedWarning:
@@ -361,23 +206,12 @@ class TestIllConditionedWarning:
                 pt = lqr.at(K)
                 pt.cost, pt.grad, pt.hessian
                 pt.hvp(torch.ones(lqr.m, lqr.n, dtype=torch.float64))
+                lqr.natural_direction(K)
                 assert pt.stein.path == "doubling"
                 assert ERROR_FACTOR * pt.stein.condition * 2.2e-16 < 1e-6
+                # the derivative estimates (issue 16) are below the bound too, with a margin
+                lam = float(torch.linalg.matrix_norm(pt.transition_term, 2))
+                est = conditioning.estimates(pt, lam_norm=lam)
+                assert max(est[k] for k in ("E", "grad", "hessian")) < 0.5 * warn_rtol(torch.float64)
 
 
-# -- smaller ones ---------------------------------------------------------------------
-
-
-class TestSmaller:
-    @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
-    def test_half_precision_refused(self, dtype):
-        A = torch.eye(2, dtype=dtype) * 0.5
-        with pytest.raises(LQRInputError, match=rf"dtype {dtype}.*expected torch\.float64"):
-            LQR(A, I2, I2, I2, I2, I2, 0.9)
-
-    def test_gamma_requiring_grad_refused(self):
-        g = torch.tensor(0.9, dtype=torch.float64, requires_grad=True)
-        with pytest.raises(LQRInputError, match="gamma must not require grad"):
-            LQR(0.5 * I2, I2, I2, I2, I2, I2, g)
-        # a plain tensor gamma is still fine
-        assert LQR(0.5 * I2, I2, I2, I2, I2, I2, g.detach()).gamma == pytest.approx(0.9)

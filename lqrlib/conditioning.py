@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import warnings
 
+import numpy as np
 import torch
 
 from .errors import IllConditionedWarning
@@ -71,10 +72,19 @@ def _n2(X):
     return float(torch.linalg.matrix_norm(X.detach(), 2)) if X.numel() else 0.0
 
 
+def _fro(X):
+    return float(torch.linalg.vector_norm(X.detach())) if X.numel() else 0.0
+
+
 def _root_top(X):
     """``|X|_2^{1/2}`` for a (numerically) PSD ``X``: ``|W^{1/2} Y|_2`` when ``X = Y' W Y``."""
     X = X.detach()
     return math.sqrt(max(float(torch.linalg.eigvalsh((X + X.mT) / 2)[-1]), 0.0))
+
+
+def _root_trace(X):
+    """``tr(X)^{1/2} >= |X|_2^{1/2}`` for a PSD ``X`` (no eigenvalue problem)."""
+    return math.sqrt(max(float(torch.diagonal(X.detach(), dim1=-2, dim2=-1).sum()), 0.0))
 
 
 def _plain_solve(pt, C, adjoint):
@@ -89,61 +99,123 @@ def _plain_solve(pt, C, adjoint):
         return stein._factors.solve(C, adjoint)
 
 
+def _lambda_min(lqr, key, X):
+    """Smallest eigenvalue of a matrix of the system, cached on it (``Q`` and ``Sigma_eff`` do not change)."""
+    cache = lqr.__dict__.setdefault("_conditioning_min", {})
+    if key not in cache:
+        cache[key] = float(np.linalg.eigvalsh(_np64(X))[0])
+    return cache[key]
+
+
+def _np64(t):
+    return t.detach().cpu().double().numpy()
+
+
+def _data(pt):
+    """Products and norms shared by every estimate at ``pt``, computed once (four ``n^3`` products).
+
+    In numpy on the host: these are a handful of small products whose torch
+    dispatch overhead would otherwise dominate for small ``n``; the
+    tensors themselves are kept for the (rare) solves.
+    """
+    d = pt.__dict__.get("_conditioning_data")
+    if d is not None:
+        return d
+    s, g = pt.lqr, pt.lqr.gamma
+    P, S, E, Acl, B, K, R, G = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B, pt.K, s.R, pt.G))
+    def fro(X):
+        return math.sqrt(float(np.vdot(X, X)))
+
+    PA = P @ Acl
+    BPA = B.T @ PA
+    RK = R @ K
+    AS = Acl @ S
+    d = {
+        "P": P, "S": S, "E": E, "Acl": Acl, "B": B, "K": K, "AS": AS,
+        "nP": fro(P), "nS": fro(S), "nG": fro(G), "nB": fro(B), "nAS": fro(AS), "nA": fro(Acl), "nE": fro(E),
+        "trS": float(np.trace(S)),
+        "sE": fro(RK) + g * fro(BPA),
+        "sgrad": 2 * (fro(RK @ S) + g * fro(BPA @ S)),
+        "tBPB": float((B * (P @ B)).sum()),
+        "tAPA": float((PA * Acl).sum()),
+        "tASPAS": float(((PA @ S) * AS).sum()),
+        "tESE": float(((E @ S) * E).sum()),
+    }
+    pt.__dict__["_conditioning_data"] = d
+    return d
+
+
 def scales(pt):
     """Sizes of the terms that cancel, against which each quantity's error is measured.
 
     ``E = R K - gamma B' P Acl`` vanishes at K*, and so does the gradient
     ``2 E Sigma``; their accuracy is judged against ``|R K| + gamma |B' P Acl|``
-    and ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)`` (spectral norms), not
-    against their own vanishing size. The Hessian ``2 Sigma kron G + gamma
-    Lambda`` is judged against ``2 |Sigma| |G| + gamma |Lambda|``. For a
-    quantity without cancellation (far from K*) each scale is within a small
+    and ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)``, not against their own
+    vanishing size. The Hessian ``2 Sigma kron G + gamma Lambda`` is judged
+    against ``2 |Sigma| |G| + gamma |Lambda|``. Frobenius norms throughout. For
+    a quantity without cancellation (far from K*) each scale is within a small
     factor of the quantity's own norm.
     """
-    s, g = pt.lqr, pt.lqr.gamma
-    RK, BPA = s.R @ pt.K.detach(), s.B.mT @ pt.P.detach() @ pt.Acl.detach()
-    S = pt.Sigma.detach()
-    return {
-        "E": _n2(RK) + g * _n2(BPA),
-        "grad": 2 * (_n2(RK @ S) + g * _n2(BPA @ S)),
-        "hessian_gn": 2 * _n2(S) * _n2(pt.G.detach()),
-    }
+    d = _data(pt)
+    return {"E": d["sE"], "grad": d["sgrad"], "hessian_gn": 2 * d["nS"] * d["nG"]}
 
 
 def _quantities(pt, W):
     """The first-order absolute error bounds, with ``W`` the dict of sandwich factors."""
-    s, g = pt.lqr, pt.lqr.gamma
-    eps = torch.finfo(s.dtype).eps
-    P, S = pt.P.detach(), pt.Sigma.detach()
-    sc = scales(pt)
-    dP, dS = eps * _n2(P), eps * _n2(S)  # backward errors of the two solves
-    dE = g * dP * W["aB"] * W["aA"] + eps * sc["E"]
-    dgrad = 2 * g * dP * W["aB"] * W["aAS"] + 2 * dS * W["fE"] * math.sqrt(W["f"]) + eps * sc["grad"]
+    d, g = _data(pt), pt.lqr.gamma
+    eps = torch.finfo(pt.lqr.dtype).eps
+    dP, dS = eps * d["nP"], eps * d["nS"]  # backward errors of the two solves
+    dE = g * dP * W["aB"] * W["aA"] + eps * d["sE"]
+    dgrad = 2 * g * dP * W["aB"] * W["aAS"] + 2 * dS * W["fE"] * math.sqrt(W["f"]) + eps * d["sgrad"]
     # Lambda V = -2 B' dP[V] Acl Sigma + (2/gamma) E dSigma[V], both linear in E: its
     # error from dE (the dominant, squared-condition term), per unit |V|, L and L'
     dlam = 4 * dE * (2 * W["aB"] * W["aAS"] + 2 * W["fBAS"])
     dG = g * dP * W["aB"] ** 2
-    dH_gn = 2 * dS * W["f"] * _n2(pt.G.detach()) + 2 * _n2(S) * dG
-    return sc, dE, dgrad, dlam, dH_gn, max(W["a"], W["f"])
+    dH_gn = 2 * dS * W["f"] * d["nG"] + 2 * d["nS"] * dG
+    return dE, dgrad, dlam, dH_gn, max(W["a"], W["f"])
 
 
 def _free_factors(pt):
-    """Sandwich factors from the free bound ``cond <= c`` (``W <= c I``): no solve."""
-    c = pt.stein._bound if pt.stein.powers is not None else pt.stein.condition
-    s = pt.lqr
-    B, Acl, S, E = (x.detach() for x in (s.B, pt.Acl, pt.Sigma, pt.E))
-    r = math.sqrt(c)
-    nAS = _n2(Acl @ S)
-    return {"a": c, "f": c, "aB": r * _n2(B), "aA": r * _n2(Acl), "aAS": r * nAS,
-            "fE": r * _n2(E), "fBAS": c * _n2(B) * nAS}
+    """Sandwich factors without a solve.
+
+    Two free bounds, the smaller taken factor by factor: ``W_a <= P / lmin(Q + K'RK)``
+    and ``W_f <= Sigma / lmin(Sigma_eff)`` (``T^{-1}`` is a positive map and
+    ``Q + K'RK >= lmin I``); and ``|W_a|, |W_f| <= tr(W_f) = tr(W_a) <= tr(Sigma) /
+    lmin(Sigma_eff)`` (the two operators are adjoint, ``tr T^{-1}(X) = tr(X W_a)``,
+    which also gives ``|T^{-1}(B B')| <= tr(B' W_a B)``). Infinite when both
+    ``Q + K'RK`` and ``Sigma_eff`` are singular: then the solves decide.
+    """
+    s, d = pt.lqr, _data(pt)
+    inf = math.inf
+    q = _lambda_min(s, "Q", s.Q)
+    if not q > 0:
+        K = d["K"]
+        q = float(np.linalg.eigvalsh(_np64(s.Q) + K.T @ _np64(s.R) @ K)[0])
+    sm = _lambda_min(s, "Sigma_eff", s.Sigma_eff)
+    ca = 1 / q if q > 0 else inf
+    cf = 1 / sm if sm > 0 else inf
+    tW = d["trS"] * cf
+    nA, nE = d["nA"], d["nE"]
+
+    def root(x, y):
+        return math.sqrt(max(min(x, y), 0.0))
+
+    aB = root(ca * d["tBPB"] if d["tBPB"] > 0 else 0.0, tW * d["nB"] ** 2)
+    aAS = root(ca * d["tASPAS"] if d["tASPAS"] > 0 else 0.0, tW * d["nAS"] ** 2)
+    return {
+        "a": min(ca * d["nP"], tW), "f": min(cf * d["nS"], tW),
+        "aB": aB, "aA": root(ca * d["tAPA"] if d["tAPA"] > 0 else 0.0, tW * nA**2), "aAS": aAS,
+        "fE": root(cf * d["tESE"] if d["tESE"] > 0 else 0.0, tW * nE**2),
+        "fBAS": min(cf * d["nS"] * d["nB"] * d["nAS"], aB * aAS),
+    }
 
 
 def _exact_factors(pt):
-    """Sandwich factors from four extra Stein solves with the powers already computed."""
+    """Sandwich factors from four extra Stein solves with the powers (or Schur factors) already computed."""
     s = pt.lqr
-    B, Acl, S, E = (x.detach() for x in (s.B, pt.Acl, pt.Sigma, pt.E))
-    eye = torch.eye(s.n, dtype=s.dtype, device=s.device)
+    B, Acl, E, S = (x.detach() for x in (s.B, pt.Acl, pt.E, pt.Sigma))
     AS = Acl @ S
+    eye = torch.eye(s.n, dtype=s.dtype, device=s.device)
     Wf, WB, WX = _plain_solve(pt, torch.stack([eye, B @ B.mT, AS @ AS.mT]), adjoint=False)
     Wa = _plain_solve(pt, eye, adjoint=True)
     return {
@@ -154,20 +226,28 @@ def _exact_factors(pt):
     }
 
 
-def _relative(pt, W, lam_norm):
-    sc, dE, dgrad, dlam, dH_gn, cond = _quantities(pt, W)
+def _relative(pt, q, lam_norm):
+    dE, dgrad, dlam, dH_gn, cond = q
+    d, g = _data(pt), pt.lqr.gamma
     eps = torch.finfo(pt.lqr.dtype).eps
-    g = pt.lqr.gamma
     f = ESTIMATE_FACTOR
-    sH = sc["hessian_gn"] + g * lam_norm
+    sH = 2 * d["nS"] * d["nG"] + g * lam_norm
     tiny = torch.finfo(pt.lqr.dtype).tiny
     return {
         "cost": f * cond * eps,
-        "E": f * dE / max(sc["E"], tiny),
-        "grad": f * dgrad / max(sc["grad"], tiny),
+        "E": f * dE / max(d["sE"], tiny),
+        "grad": f * dgrad / max(d["sgrad"], tiny),
         "hessian": f * (g * dlam + dH_gn + eps * cond * g * lam_norm) / max(sH, tiny),
         "condition": cond,
     }
+
+
+def _cached(pt, kind):
+    key = "_conditioning_" + kind
+    if key not in pt.__dict__:
+        W = _exact_factors(pt) if kind == "exact" else _free_factors(pt)
+        pt.__dict__[key] = _quantities(pt, W)
+    return pt.__dict__[key]
 
 
 def estimates(pt, exact=True, lam_norm=None):
@@ -177,10 +257,11 @@ def estimates(pt, exact=True, lam_norm=None):
     ----------
     pt : PolicyPoint
     exact : bool
-        Use the four extra solves (``True``) or only the free bound on the
-        condition (``False``: an upper bound of the same estimate, no solve).
+        Use the four extra solves (``True``) or only the free sandwich
+        ``W <= P / lmin(Q + K'RK)`` (``False``: an upper bound of the same
+        estimate, no solve; infinite when Q or ``Sigma_eff`` is singular).
     lam_norm : float, optional
-        ``|Lambda|_2`` if known (it enters the Hessian's scale); 0 by default,
+        ``|Lambda|_F`` if known (it enters the Hessian's scale); 0 by default,
         which makes the Hessian's estimate conservative.
 
     Returns
@@ -191,8 +272,7 @@ def estimates(pt, exact=True, lam_norm=None):
         ``hessian`` (also the Hessian-vector products and the Newton
         direction), each relative to :func:`scales`; and ``condition``.
     """
-    W = _exact_factors(pt) if exact else _free_factors(pt)
-    return _relative(pt, W, 0.0 if lam_norm is None else lam_norm)
+    return _relative(pt, _cached(pt, "exact" if exact else "free"), 0.0 if lam_norm is None else lam_norm)
 
 
 _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "gradient",
@@ -200,26 +280,24 @@ _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "grad
 
 
 def check(pt, what, lam_norm=None):
-    """Warn once per point and quantity if ``estimates(pt)[what]`` exceeds the bound.
+    """Warn once per point if ``estimates(pt)[what]`` exceeds the bound (:class:`lqrlib.IllConditionedWarning`).
 
-    The free bound decides first (no solve); only if it cannot rule a warning
-    out are the four extra solves made (cached on ``pt``).
+    The free sandwich decides first (three ``n^3`` products, no solve); only
+    if it cannot rule a warning out are the four extra solves made (cached on ``pt``).
     """
     if not ENABLED:
         return
-    from .linalg import _user_stacklevel, warn_rtol
-
     done = pt.__dict__.setdefault("_checked", set())
     if what in done or "_warned" in pt.__dict__:
         return
     done.add(what)
-    bound = warn_rtol(pt.lqr.dtype)
+    from .linalg import WARN_RTOL, _user_stacklevel
+
+    bound = WARN_RTOL.get(pt.lqr.dtype, 1e-2)
     lam = 0.0 if lam_norm is None else lam_norm
-    if pt.stein.powers is not None and _relative(pt, _free_factors(pt), lam)[what] <= bound:
+    if _relative(pt, _cached(pt, "free"), lam)[what] <= bound:
         return
-    if "_exact_W" not in pt.__dict__:
-        pt.__dict__["_exact_W"] = _exact_factors(pt)
-    est = _relative(pt, pt.__dict__["_exact_W"], lam)
+    est = _relative(pt, _cached(pt, "exact"), lam)
     if est[what] > bound:
         pt.__dict__["_warned"] = True  # one warning per point, naming every quantity over the bound
         over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in _NAMES if est[k] > bound)
@@ -239,7 +317,7 @@ def check_hvp(pt, V, HV):
     The scale of the Hessian's error is taken from the products themselves:
     ``gamma |Lambda V| / |V|`` (Frobenius over the batch) stands for ``gamma |Lambda|``.
     """
-    if not ENABLED or "hessian" in pt.__dict__.get("_checked", ()):
+    if not ENABLED or "hessian" in pt.__dict__.get("_checked", ()) or "_warned" in pt.__dict__:
         return
     with torch.no_grad():
         V, HV = V.detach(), HV.detach()
@@ -272,7 +350,8 @@ def kronecker_solve(T, rhs, what="the Kronecker solve"):
         eye = torch.eye(n, dtype=T.dtype, device=T.device)
         with torch.no_grad():
             W = unvec(torch.linalg.lu_solve(LU.detach(), piv, vec(eye).unsqueeze(-1)).squeeze(-1), n, n)
-        cond = _n2((W + W.mT) / 2)
+        Wn = _np64(W)
+        cond = float(np.linalg.eigvalsh((Wn + Wn.T) / 2)[-1]) if np.all(np.isfinite(Wn)) else math.inf
         if not math.isfinite(cond):
             cond = math.inf
         est = ERROR_FACTOR * cond * torch.finfo(T.dtype).eps
@@ -352,14 +431,41 @@ def _gain_error(lqr, A, B, K, P, samples=3):
     return ESTIMATE_FACTOR * err / size
 
 
+def _gain_error_free(lqr, K, P):
+    """An upper bound of :func:`_gain_error` without a solve: ``W_a <= P / lmin(Q + K'RK)``.
+
+    With the residual sandwiched by ``eps max_i P_ii``, ``|B' dP Acl| <=
+    eps max_i P_ii tr(B'PB)^{1/2} tr(Acl'P Acl)^{1/2} / lmin``. Infinite if
+    ``Q + K'RK`` is singular.
+    """
+    g, eps = lqr.gamma, torch.finfo(lqr.dtype).eps
+    with torch.no_grad():
+        q = float(torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)[0])
+        if not q > 0:
+            return math.inf
+        Acl = lqr.A - lqr.B @ K
+        PB, PA = P @ lqr.B, P @ Acl
+        G = lqr.R + g * lqr.B.mT @ PB
+        gmin = float(torch.linalg.eigvalsh(G)[0])
+        if not gmin > 0:
+            return math.inf
+        bound = float(torch.diagonal(P).abs().max()) / q * math.sqrt(
+            max(float((lqr.B * PB).sum()), 0.0) * max(float((Acl * PA).sum()), 0.0))
+        dK = g * eps * bound / gmin
+        size = max(_fro(K), _fro(torch.linalg.solve(G, g * lqr.B.mT @ P @ lqr.A)), torch.finfo(lqr.dtype).tiny)
+    return ESTIMATE_FACTOR * dK / size
+
+
 def check_gain(lqr, K, P, how="optimal_gain"):
     """Warn (:class:`lqrlib.IllConditionedWarning`) if :func:`gain_forward_error` exceeds the bound."""
     if not ENABLED:
         return
     from .linalg import _user_stacklevel, warn_rtol
 
-    est = gain_forward_error(lqr, K, P)
     bound = warn_rtol(lqr.dtype)
+    if _gain_error_free(lqr, K.detach(), P.detach()) <= bound:
+        return
+    est = gain_forward_error(lqr, K, P)
     if est > bound:
         warnings.warn(
             f"ill-conditioned problem: {how} returned K* with an estimated relative forward error up to about "
@@ -406,7 +512,7 @@ def contract_errors(lqr, K, ref, dtype=torch.float64):
         cost, grad, hess = pt.cost, pt.grad, pt.hessian
         ones = torch.ones(low.m * low.n, dtype=dtype)
         hv = pt.hvp(ones)
-        lam = float(torch.linalg.matrix_norm(pt.transition_term.detach().double(), 2))
+        lam = float(torch.linalg.vector_norm(pt.transition_term.detach().double()))
         sc = scales(pt)
         est = estimates(pt, lam_norm=lam)
     warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)

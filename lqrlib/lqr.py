@@ -358,7 +358,7 @@ class PolicyPoint:
     def hessian(self):
         """Exact Hessian ``H + gamma Lambda``, symmetrized against rounding."""
         H = self.gauss_newton + self.lqr.gamma * self.transition_term
-        conditioning.check(self, "hessian", float(torch.linalg.matrix_norm(self.transition_term.detach(), 2)))
+        conditioning.check(self, "hessian", float(torch.linalg.vector_norm(self.transition_term.detach())))
         return (H + H.mT) / 2
 
     def hvp(self, V):

@@ -210,7 +210,7 @@ class TestIllConditionedWarning:
                 assert pt.stein.path == "doubling"
                 assert ERROR_FACTOR * pt.stein.condition * 2.2e-16 < 1e-6
                 # the derivative estimates (issue 16) are below the bound too, with a margin
-                lam = float(torch.linalg.matrix_norm(pt.transition_term, 2))
+                lam = float(torch.linalg.vector_norm(pt.transition_term))
                 est = conditioning.estimates(pt, lam_norm=lam)
                 assert max(est[k] for k in ("E", "grad", "hessian")) < 0.5 * warn_rtol(torch.float64)
 

@@ -1,0 +1,116 @@
+"""Cost of issue 16's error estimates on the ordinary path, measured side by side.
+
+    python bench/estimates.py            # full run (about a minute on 2 cores)
+    python bench/estimates.py --quick    # smoke run (< 20 s)
+
+Every timing is taken twice, interleaved, with the estimates on
+(``lqrlib.conditioning.ENABLED = True``, the library default) and off (the
+behaviour before issue 16: only the Stein solver's own check); the ratio
+on / off of the medians is printed. The tasks:
+
+  point   a fresh PolicyPoint's cost, gradient and exact Hessian (structured)
+  hvp     a fresh PolicyPoint's gradient and four Hessian-vector products
+  kstar   optimal_gain (scipy DARE, Hewer polishing; the K* estimate is added)
+  kron    cost, gradient and Hessian with method="kronecker" (small n only)
+
+on the bench family (bench/_common.FAMILY_DOC) at its evaluation gain, and on
+the two buildings. Target: ratios within 1.10 on the ordinary path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+_HERE = os.path.dirname(os.path.abspath(__file__))
+_ROOT = os.path.dirname(_HERE)
+for _p in (_ROOT, _HERE):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+import torch  # noqa: E402
+
+from _common import evaluation_gain, machine_info, table, well_posed  # noqa: E402
+from lqrlib import PolicyPoint, conditioning, systems  # noqa: E402
+
+
+def paired(fn, repeats):
+    """Medians of ``fn()`` with the estimates on and off, interleaved call by call."""
+    on, off = [], []
+    for flag in (True, False):  # warm-up of both
+        conditioning.ENABLED = flag
+        fn()
+    for _ in range(repeats):
+        for flag, acc in ((True, on), (False, off)):
+            conditioning.ENABLED = flag
+            t0 = time.perf_counter()
+            fn()
+            acc.append(time.perf_counter() - t0)
+    conditioning.ENABLED = True
+    return statistics.median(on), statistics.median(off)
+
+
+def tasks(lqr, K, kron):
+    def point():
+        pt = PolicyPoint(lqr, K, "structured")
+        return pt.cost, pt.grad, pt.hessian
+
+    V = torch.randn(4, lqr.m, lqr.n, generator=torch.Generator().manual_seed(0), dtype=lqr.dtype)
+
+    def hvp():
+        pt = PolicyPoint(lqr, K, "structured")
+        return pt.grad, pt.hvp(V)
+
+    def kstar():
+        return lqr.optimal_gain()
+
+    out = {"point": point, "hvp": hvp, "kstar": kstar}
+    if kron:
+        def kronecker():
+            pt = PolicyPoint(lqr, K, "kronecker")
+            return pt.cost, pt.grad, pt.hessian
+
+        out["kron"] = kronecker
+    return out
+
+
+def fmt(t):
+    return f"{t * 1e3:.2f} ms" if t < 1 else f"{t:.3f} s"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    reps = 5 if args.quick else 21
+    print("\n".join(machine_info()))
+    cases = []
+    for n, m in ([(8, 2), (32, 2)] if args.quick else [(8, 2), (16, 2), (32, 3), (64, 3)]):
+        lqr, g = well_posed(n, m, 0)
+        K, _ = evaluation_gain(lqr, g)
+        cases.append((f"family n={n} m={m}", lqr, K, n <= 16))
+    for name, make in (("shear building", systems.shear_building), ("SLICOT building", systems.slicot_building)):
+        lqr = make()
+        Ks = lqr.optimal_gain()
+        cases.append((f"{name} at K*", lqr, Ks, False))
+    rows, ratios = [], []
+    for label, lqr, K, kron in cases:
+        for task, fn in tasks(lqr, K, kron).items():
+            if args.quick and task == "kstar" and lqr.n > 32:
+                continue
+            on, off = paired(fn, reps if lqr.n <= 32 else max(5, reps // 3))
+            ratios.append(on / off)
+            rows.append([label, task, fmt(off), fmt(on), f"{on / off:.3f}"])
+    print()
+    print(table(["problem", "task", "off (before)", "on (issue 16)", "ratio"], rows))
+    print()
+    print(f"median ratio {statistics.median(ratios):.3f}, largest {max(ratios):.3f} "
+          f"({'PASS' if max(ratios) <= 1.10 else 'ABOVE'} the 1.10 target)")
+
+
+if __name__ == "__main__":
+    main()

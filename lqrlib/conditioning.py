@@ -99,47 +99,53 @@ def _plain_solve(pt, C, adjoint):
         return stein._factors.solve(C, adjoint)
 
 
-def _lambda_min(lqr, key, X):
-    """Smallest eigenvalue of a matrix of the system, cached on it (``Q`` and ``Sigma_eff`` do not change)."""
+def _lambda_min(lqr, key):
+    """Smallest eigenvalue of ``lqr.Q`` or ``lqr.Sigma_eff``, cached on the system (they do not change)."""
     cache = lqr.__dict__.setdefault("_conditioning_min", {})
     if key not in cache:
-        cache[key] = float(np.linalg.eigvalsh(_np64(X))[0])
+        cache[key] = float(np.linalg.eigvalsh(_np64(getattr(lqr, key)))[0])
     return cache[key]
 
 
 def _np64(t):
-    return t.detach().cpu().double().numpy()
+    t = t.detach()
+    if t.dtype == torch.float64 and t.device.type == "cpu":
+        return t.numpy()  # no copy
+    return t.cpu().double().numpy()
 
 
 def _data(pt):
-    """Products and norms shared by every estimate at ``pt``, computed once (four ``n^3`` products).
+    """Products and norms shared by every estimate at ``pt``, computed once (two ``n^3`` products).
 
     In numpy on the host: these are a handful of small products whose torch
-    dispatch overhead would otherwise dominate for small ``n``; the
-    tensors themselves are kept for the (rare) solves.
+    dispatch overhead would otherwise dominate for small ``n``. No
+    more is needed: Eq 8 itself gives ``Acl' P Acl = (P - Q - K'RK) / gamma``.
     """
     d = pt.__dict__.get("_conditioning_data")
     if d is not None:
         return d
     s, g = pt.lqr, pt.lqr.gamma
-    P, S, E, Acl, B, K, R, G = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B, pt.K, s.R, pt.G))
+    P, S, E, Acl, B, K, R, G, Q = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B, pt.K, s.R, pt.G, s.Q))
+
     def fro(X):
         return math.sqrt(float(np.vdot(X, X)))
 
-    PA = P @ Acl
-    BPA = B.T @ PA
+    BP = B.T @ P
+    BPA = BP @ Acl
     RK = R @ K
+    nS = fro(S)
     AS = Acl @ S
     d = {
-        "P": P, "S": S, "E": E, "Acl": Acl, "B": B, "K": K, "AS": AS,
-        "nP": fro(P), "nS": fro(S), "nG": fro(G), "nB": fro(B), "nAS": fro(AS), "nA": fro(Acl), "nE": fro(E),
+        "K": K,
+        "nP": fro(P), "nS": nS, "nG": fro(G), "nB": fro(B), "nA": fro(Acl), "nE": fro(E),
+        "nAS": fro(AS),
         "trS": float(np.trace(S)),
         "sE": fro(RK) + g * fro(BPA),
         "sgrad": 2 * (fro(RK @ S) + g * fro(BPA @ S)),
-        "tBPB": float((B * (P @ B)).sum()),
-        "tAPA": float((PA * Acl).sum()),
-        "tASPAS": float(((PA @ S) * AS).sum()),
-        "tESE": float(((E @ S) * E).sum()),
+        "tBPB": float(np.vdot(BP.T, B)),
+        "tAPA": max(float(np.trace(P - Q) - np.vdot(K, RK)) / g, 0.0),  # tr(Acl' P Acl)
+        "tASPAS": float(np.vdot(P @ AS, AS)),  # tr(Sigma Acl' P Acl Sigma)
+        "tESE": float(np.vdot(E @ S, E)),
     }
     pt.__dict__["_conditioning_data"] = d
     return d
@@ -187,11 +193,11 @@ def _free_factors(pt):
     """
     s, d = pt.lqr, _data(pt)
     inf = math.inf
-    q = _lambda_min(s, "Q", s.Q)
+    q = _lambda_min(s, "Q")
     if not q > 0:
         K = d["K"]
         q = float(np.linalg.eigvalsh(_np64(s.Q) + K.T @ _np64(s.R) @ K)[0])
-    sm = _lambda_min(s, "Sigma_eff", s.Sigma_eff)
+    sm = _lambda_min(s, "Sigma_eff")
     ca = 1 / q if q > 0 else inf
     cf = 1 / sm if sm > 0 else inf
     tW = d["trS"] * cf

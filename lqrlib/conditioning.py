@@ -124,6 +124,10 @@ def _data(pt):
     d = pt.__dict__.get("_conditioning_data")
     if d is not None:
         return d
+    pt.E  # noqa: B018 - computing E runs its own check, which fills the cache
+    d = pt.__dict__.get("_conditioning_data")
+    if d is not None:
+        return d
     s, g = pt.lqr, pt.lqr.gamma
     P, S, E, Acl, B, K, R, G, Q = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B, pt.K, s.R, pt.G, s.Q))
 

@@ -9,16 +9,19 @@ measures lqrlib's float64/float32 errors against the oracle.
 
 from __future__ import annotations
 
+import math
+import warnings
+
 import mpmath
 import numpy as np
 import torch
 
-from . import structured
+from . import conditioning, structured
 from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError, collect_ill_conditioned
+from .errors import IllConditionedWarning, LQRInputError, collect_ill_conditioned
 from .lqr import LQR
 
-__all__ = ["reference", "margin_system", "relative_errors"]
+__all__ = ["reference", "margin_system", "relative_errors", "contract_errors"]
 
 
 def reference(lqr, K, dps=50):
@@ -198,4 +201,57 @@ def _errors_at(pt, ref, low):
         "hvp": err(pt.hvp(ones), ref["hessian"] @ np.ones(low.m * low.n)),
         "estimate": pt.stein.error_estimate(),
         "path": pt.stein.path,
+    }
+
+def contract_errors(lqr, K, ref, dtype=torch.float64):
+    """Errors of lqrlib at ``K`` as the contract measures them, next to their estimates.
+
+    ``ref`` is the mpmath oracle's dict (:func:`reference`).
+    The problem is rounded to ``dtype`` first. Each error is
+    ``|x - x_ref|_F`` divided by the contract's scale (:func:`lqrlib.conditioning.scales`, spectral
+    norms, computed by lqrlib; the cost's and P's own norm). Warnings are caught
+    and reported, not re-emitted.
+
+    Returns
+    -------
+    dict
+        ``cost``, ``grad``, ``hessian``, ``hvp`` (the all-ones direction) errors;
+        ``est_cost``, ``est_grad``, ``est_hessian`` (:func:`lqrlib.conditioning.estimates`, with
+        ``|Lambda|``); ``plain_grad`` (relative to ``|grad_ref|``); ``condition``;
+        ``warned``.
+    """
+    low = LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma)
+    Kl = torch.as_tensor(K).to(dtype)
+
+    def diff(x, r):
+        x = np.asarray(x.detach().double().cpu().numpy(), dtype=float)
+        return float(np.linalg.norm(x - r))
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        pt = low.at(Kl)
+        cost, grad, hess = pt.cost, pt.grad, pt.hessian
+        ones = torch.ones(low.m * low.n, dtype=dtype)
+        hv = pt.hvp(ones)
+        lam = float(torch.linalg.vector_norm(pt.transition_term.detach().double()))
+        sc = conditioning.scales(pt)
+        est = conditioning.estimates(pt, lam_norm=lam)
+    warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)
+    for w in caught:
+        if not issubclass(w.category, IllConditionedWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    g = lqr.gamma
+    s_h = sc["hessian_gn"] + g * lam
+    href = ref["hessian"]
+    return {
+        "cost": abs(float(cost) - ref["cost"]) / abs(ref["cost"]),
+        "grad": diff(grad, ref["grad"]) / sc["grad"],
+        "plain_grad": diff(grad, ref["grad"]) / float(np.linalg.norm(ref["grad"])),
+        "hessian": diff(hess, href) / s_h,
+        "hvp": diff(hv, href @ np.ones(href.shape[0])) / (s_h * math.sqrt(href.shape[0])),
+        "est_cost": est["cost"],
+        "est_grad": est["grad"],
+        "est_hessian": est["hessian"],
+        "condition": est["condition"],
+        "warned": warned,
     }

@@ -11,7 +11,7 @@ from functools import cached_property
 
 import torch
 
-from . import structured
+from . import conditioning, structured
 from ._validation import (
     as_tensor,
     check_finite,
@@ -311,7 +311,10 @@ class PolicyPoint:
     def E(self):
         """Residual ``E = R K - gamma B' P Acl`` of Eq 16."""
         s = self.lqr
-        return structured.residual(s.R, s.B, self.P, self.Acl, self.K, s.gamma)
+        E = structured.residual(s.R, s.B, self.P, self.Acl, self.K, s.gamma)
+        self.__dict__["E"] = E  # the estimate reads it (issue 16 hook)
+        conditioning.check(self, "E")
+        return E
 
     @cached_property
     def G(self):
@@ -340,6 +343,7 @@ class PolicyPoint:
     @cached_property
     def grad(self):
         """Gradient, Eq 16, as vec."""
+        conditioning.check(self, "grad")  # issue 16 hook: the derivative estimate
         return structured.gradient(self.E, self.Sigma)
 
     @cached_property
@@ -356,6 +360,7 @@ class PolicyPoint:
     def hessian(self):
         """Exact Hessian ``H + gamma Lambda``, symmetrized against rounding."""
         H = self.gauss_newton + self.lqr.gamma * self.transition_term
+        conditioning.check(self, "hessian", float(torch.linalg.vector_norm(self.transition_term.detach())))
         return (H + H.mT) / 2
 
     def hvp(self, V):
@@ -369,5 +374,7 @@ class PolicyPoint:
             raise LQRInputError(
                 f"V must have shape (..., {m * n}) or (..., {m}, {n}), got {tuple(V.shape)}"
             )
-        out = self._impl.hvp(self, V if as_matrix else unvec(V, m, n))
+        Vm = V if as_matrix else unvec(V, m, n)
+        out = self._impl.hvp(self, Vm)
+        conditioning.check_hvp(self, Vm, out)
         return out if as_matrix else vec(out)

@@ -53,7 +53,7 @@ __all__ = [
     "check",
     "check_gain",
     "check_hvp",
-        "estimates",
+    "estimates",
     "gain_forward_error",
     "kronecker_solve",
     "scales",

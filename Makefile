@@ -34,6 +34,9 @@ ONE_THREAD  := OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 # inventories offline, every docstring type such as "torch.Tensor" or
 # "optional" would become an unresolvable-reference warning.
 JB_FLAGS := --all -W --keep-going
+# Sphinx reads (and myst-nb executes) BOOK_JOBS notebooks at once; the
+# jupyter-book CLI has no -j, so book/_ext/parallel_build.py passes it through.
+BOOK_JOBS ?= 2
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # A non-interactive MPLBACKEND (e.g. Agg) in the environment would replace the
@@ -86,7 +89,7 @@ book: $(BOOK_HTML)
 # (book/_ext/report_failures.py reads the log); the full log is _build/book.log.
 $(BOOK_HTML): $(STAMP) $(BOOK_SOURCES)
 	@mkdir -p _build && rm -rf _build/html/reports
-	@set -o pipefail; $(VENV)/bin/jupyter-book build . $(JB_FLAGS) 2>&1 | tee _build/book.log \
+	@set -o pipefail; $(ONE_THREAD) $(PY) book/_ext/parallel_build.py $(BOOK_JOBS) build . $(JB_FLAGS) 2>&1 | tee _build/book.log \
 	  || { $(PY) book/_ext/report_failures.py _build/book.log; rm -f $@; exit 1; }
 	@touch $@
 

@@ -91,6 +91,8 @@ sphinx:
   # whose duplicated inline `const THEBE_JS_URL` is a console error on every page.
   local_extensions:
     offline_html: book/_ext/
+    # book/_ext/parallel_safe.py: lets `make book` read (and so execute) two notebooks at once
+    parallel_safe: book/_ext/
   config:
     html_theme_options:
       # pydata-sphinx-theme 0.17 adds a search button to a top header that

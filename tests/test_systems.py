@@ -293,7 +293,7 @@ def test_building_model_shapes_and_parameters(model):
     N = 24
     assert model.n_stories == N
     assert model.A_c.shape == (2 * N, 2 * N)
-    assert model.B_c.shape == (2 * N, 1) and model.E_c.shape == (2 * N, 1)
+    assert model.B_c.shape == (2 * N, 1) and model.Bg_c.shape == (2 * N, 1)
     assert model.damping.shape == (N, N) and model.natural_periods.shape == (N,)
     assert np.all(model.masses > 0) and np.all(model.stiffnesses > 0)
     # stiffness tapers from the base to half of it at the roof
@@ -308,11 +308,11 @@ def test_building_block_structure(model):
     np.testing.assert_array_equal(A[:N, :N], 0.0)
     np.testing.assert_array_equal(A[:N, N:], np.eye(N))
     np.testing.assert_array_equal(model.B_c[:N], 0.0)
-    np.testing.assert_array_equal(model.E_c[:N], 0.0)
+    np.testing.assert_array_equal(model.Bg_c[:N], 0.0)
     # ground acceleration drives the first story only (T 1 = e_1), in cm/s^2
     expected_E = np.zeros(N)
     expected_E[0] = -100.0
-    np.testing.assert_array_equal(model.E_c[N:, 0], expected_E)
+    np.testing.assert_array_equal(model.Bg_c[N:, 0], expected_E)
     # roof actuator: a force on the top floor accelerates the top drift only
     expected_B = np.zeros(N)
     expected_B[-1] = 1e5 * 100.0 / model.masses[-1]
@@ -330,7 +330,7 @@ def test_building_drift_coordinates_match_floor_model(model):
     np.testing.assert_allclose(T_inv @ model.A_c[N:, :N] @ T, -MK, rtol=0, atol=1e-12 * scale_K)
     np.testing.assert_allclose(T_inv @ model.A_c[N:, N:] @ T, -MC, rtol=0, atol=1e-12 * scale_C)
     # the ground acceleration appears as -1 a_g on every floor
-    np.testing.assert_allclose(T_inv @ model.E_c[N:, 0], -100.0 * np.ones(N))
+    np.testing.assert_allclose(T_inv @ model.Bg_c[N:, 0], -100.0 * np.ones(N))
     # top row of K: story N alone; first row: stories 1 and 2
     k = model.stiffnesses
     assert K[-1, -1] == k[-1] and K[0, 0] == k[0] + k[1] and K[0, 1] == -k[1]
@@ -615,9 +615,9 @@ def test_ground_input_matrix_is_the_noise_channel_of_the_building():
     lqr = shear_building(ground_accel_var=1.0, noise_floor=0.0)
     np.testing.assert_allclose(np_(lqr.Sigma_w), E @ E.T, rtol=1e-12, atol=1e-15)
     model = shear_building_model()
-    # zero-order hold of a short sample: E_d = ts E_c + O(ts^2); the drift rate of story 1 only to first order
+    # zero-order hold of a short sample: Bg_d = ts Bg_c + O(ts^2); the drift rate of story 1 only to first order
     # (the stiff, heavily damped modes make the O(ts^2) term a few per cent here)
-    np.testing.assert_allclose(E[24, 0], 0.01 * model.E_c[24, 0], rtol=0.1)
+    np.testing.assert_allclose(E[24, 0], 0.01 * model.Bg_c[24, 0], rtol=0.1)
     assert abs(E[24, 0]) > 10 * np.abs(np.delete(E[24:, 0], 0)).max()
 
 

@@ -31,13 +31,13 @@ class BuildingModel:
     State ``x = [d_1..d_N, d'_1..d'_N]`` with interstory drifts
     ``d_i = q_i - q_{i-1}`` in cm (``q_0 = 0`` is the ground) and their rates
     in cm/s; input: control force in units of 100 kN; disturbance: ground
-    acceleration in m/s^2, so ``x' = A_c x + B_c u + E_c a_g``.
+    acceleration in m/s^2, so ``x' = A_c x + B_c u + Bg_c a_g``.
 
     Attributes
     ----------
     A_c : numpy.ndarray, shape (2N, 2N)
     B_c : numpy.ndarray, shape (2N, 1)
-    E_c : numpy.ndarray, shape (2N, 1)
+    Bg_c : numpy.ndarray, shape (2N, 1)
     masses : numpy.ndarray, shape (N,)
         Floor masses in kg, ground floor first.
     stiffnesses : numpy.ndarray, shape (N,)
@@ -50,7 +50,7 @@ class BuildingModel:
 
     A_c: np.ndarray
     B_c: np.ndarray
-    E_c: np.ndarray
+    Bg_c: np.ndarray
     masses: np.ndarray
     stiffnesses: np.ndarray
     damping: np.ndarray
@@ -83,19 +83,19 @@ def _shear_stiffness(k):
     return np.diag(k + k_above) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
 
 
-def _rayleigh(M, K, omega_1, omega_2, zeta):
-    """Rayleigh damping ``a0 M + a1 K`` giving ratio ``zeta`` at two frequencies.
+def _rayleigh(M, S, omega_1, omega_2, zeta):
+    """Rayleigh damping ``a0 M + a1 S`` (``S`` the stiffness matrix) giving ratio ``zeta`` at two frequencies.
 
     From ``zeta_n = a0 / (2 omega_n) + a1 omega_n / 2`` at both frequencies
     (Chopra 2012, Section 11.4).
     """
     a1 = 2.0 * zeta / (omega_1 + omega_2)
     a0 = a1 * omega_1 * omega_2
-    return a0 * M + a1 * K
+    return a0 * M + a1 * S
 
 
 def _drift_transform(n):
-    """``T`` with ``d = T q``: ones on the diagonal, minus ones below it."""
+    """The drift map ``Phi`` with ``d = Phi q``: ones on the diagonal, minus ones below it."""
     return np.eye(n) - np.eye(n, k=-1)
 
 
@@ -123,21 +123,21 @@ def shear_building_model(
 
         M q'' + C q' + K q = b u - M \\mathbf{1} a_g,
 
-    with ``M = diag(m_i)``, ``K`` tridiagonal from the story stiffnesses, ``C``
+    with ``M = diag(m_i)``, ``S`` (the stiffness matrix) tridiagonal from the story stiffnesses, ``C``
     Rayleigh damping with ratio ``damping_ratio`` in the first two modes
     (Chopra 2012, Section 11.4), ``a_g`` the ground acceleration and ``u`` one
     control force on floor ``actuator_floor``: an idealized active mass
     driver at the roof by default, whose own mass and stroke dynamics are
-    neglected. The drifts are ``d = T q`` with ``T`` lower bidiagonal (1 on
-    the diagonal, -1 below), so ``q = T^{-1} d`` is a cumulative sum and, as
-    ``T 1 = e_1``, the ground acceleration drives the first story only:
+    neglected. The drifts are ``d = Phi q`` with ``Phi`` lower bidiagonal (1 on
+    the diagonal, -1 below), so ``q = Phi^{-1} d`` is a cumulative sum and, as
+    ``Phi 1 = e_1``, the ground acceleration drives the first story only:
 
     .. math::
 
-        A_c = \\begin{bmatrix} 0 & I \\\\ -T M^{-1} K T^{-1} & -T M^{-1} C T^{-1}
+        A_c = \\begin{bmatrix} 0 & I \\\\ -\\Phi M^{-1} \\mathcal{S} \\Phi^{-1} & -\\Phi M^{-1} \\mathcal{C} \\Phi^{-1}
         \\end{bmatrix}, \\quad
-        B_c = \\begin{bmatrix} 0 \\\\ T M^{-1} b \\end{bmatrix}, \\quad
-        E_c = \\begin{bmatrix} 0 \\\\ -e_1 \\end{bmatrix}.
+        B_c = \\begin{bmatrix} 0 \\\\ \\Phi M^{-1} b \\end{bmatrix}, \\quad
+        B_{g,c} = \\begin{bmatrix} 0 \\\\ -e_1 \\end{bmatrix}.
 
     The state is scaled to cm and cm/s and the force to units of 100 kN (see
     :class:`BuildingModel`), so that ``B_d`` has norm of about 0.27 at
@@ -212,13 +212,13 @@ def shear_building_model(
     B_c = np.zeros((2 * n, 1))
     # force in units of 100 kN acting on metres -> state in cm
     B_c[n:] = T @ M_inv @ b * (_N_PER_FORCE_UNIT * _CM_PER_M)
-    E_c = np.zeros((2 * n, 1))
-    E_c[n, 0] = -_CM_PER_M  # a_g in m/s^2 -> drift acceleration in cm/s^2
+    Bg_c = np.zeros((2 * n, 1))
+    Bg_c[n, 0] = -_CM_PER_M  # a_g in m/s^2 -> drift acceleration in cm/s^2
 
     return BuildingModel(
         A_c=A_c,
         B_c=B_c,
-        E_c=E_c,
+        Bg_c=Bg_c,
         masses=masses,
         stiffnesses=stiffnesses,
         damping=C,
@@ -226,15 +226,15 @@ def shear_building_model(
     )
 
 
-def _ground_noise_covariance(E_d, variance, floor):
-    """``E_d E_d' variance + floor I``.
+def _ground_noise_covariance(Bg_d, variance, floor):
+    """``Bg_d Bg_d' variance + floor I``.
 
-    ``E_d E_d'`` has rank one (a single disturbance channel); the small
+    ``Bg_d Bg_d'`` has rank one (a single disturbance channel); the small
     multiple of the identity keeps ``Sigma_w`` positive definite, as the
     book's general results assume.
     """
-    n = E_d.shape[0]
-    return variance * (E_d @ E_d.T) + floor * np.eye(n)
+    n = Bg_d.shape[0]
+    return variance * (Bg_d @ Bg_d.T) + floor * np.eye(n)
 
 
 def shear_building(
@@ -255,11 +255,11 @@ def shear_building(
     cm/s, force in units of 100 kN) is discretized by zero-order hold at
     ``ts`` (the paper's 0.01 s), input and ground acceleration held over each
     sample. With ``a_g`` white with variance ``ground_accel_var``
-    (m/s^2)^2 per sample, the process noise is ``w = E_d a_g`` and
+    (m/s^2)^2 per sample, the process noise is ``w = Bg_d a_g`` and
 
-    ``Sigma_w = ground_accel_var E_d E_d' + noise_floor I``,
+    ``Sigma_w = ground_accel_var Bg_d Bg_d' + noise_floor I``,
 
-    the identity term keeping ``Sigma_w`` positive definite (``E_d E_d'`` has
+    the identity term keeping ``Sigma_w`` positive definite (``Bg_d Bg_d'`` has
     rank one). The costs are ``Q = blockdiag(q_drift I, q_velocity I)``
     (the identity by default, perfectly conditioned) and ``R = [[r]]``;
     ``Sigma0 = sigma0 I``.
@@ -312,21 +312,21 @@ def shear_building(
     model = shear_building_model(n_stories=n_stories, **model_kwargs)
     n = model.n_stories
     # one ZOH for control and disturbance: both are held over a sample
-    A_d, BE_d = zoh(model.A_c, np.hstack([model.B_c, model.E_c]), ts)
-    B_d, E_d = BE_d[:, :1], BE_d[:, 1:]
+    A_d, BBg_d = zoh(model.A_c, np.hstack([model.B_c, model.Bg_c]), ts)
+    B_d, Bg_d = BBg_d[:, :1], BBg_d[:, 1:]
     Q = np.diag(np.r_[np.full(n, q_drift), np.full(n, q_velocity)])
-    Sigma_w = _ground_noise_covariance(E_d, ground_accel_var, noise_floor)
+    Sigma_w = _ground_noise_covariance(Bg_d, ground_accel_var, noise_floor)
     return _make_lqr(
         A_d, B_d, Q, np.array([[r]]), sigma0 * np.eye(2 * n), Sigma_w, gamma
     )
 
 
 def ground_input_matrix(ts=0.01, **model_kwargs):
-    """Discrete ground-acceleration input ``E_d`` of the shear building.
+    """Discrete ground-acceleration input ``Bg_d`` of the shear building.
 
     The same zero-order hold as :func:`shear_building` (input and ground
     acceleration held over each sample), so that with ``a_g`` in m/s^2 the
-    disturbance of ``x_{t+1} = A x_t + B u_t + w_t`` is ``w_t = E_d a_{g,t}``.
+    disturbance of ``x_{t+1} = A x_t + B u_t + w_t`` is ``w_t = Bg_d a_{g,t}``.
 
     Parameters
     ----------
@@ -341,8 +341,8 @@ def ground_input_matrix(ts=0.01, **model_kwargs):
     """
     ts = check_positive_float(ts, "ts")
     model = shear_building_model(**model_kwargs)
-    _, BE_d = zoh(model.A_c, np.hstack([model.B_c, model.E_c]), ts)
-    return BE_d[:, 1:]
+    _, BBg_d = zoh(model.A_c, np.hstack([model.B_c, model.Bg_c]), ts)
+    return BBg_d[:, 1:]
 
 
 def synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=0, omega_g=15.6, zeta_g=0.6,

@@ -14,8 +14,13 @@ Decisions, documented on the notation page:
   math is always $\\Sigma_0$.
 - `\\kappa` is a condition number only; a subscripted pair (`\\kappa_{pq}`) or
   a Hadamard product with it is a kernel, which is $\\Omega$.
-- `V` (and `W`) is a direction only; `V^{-1}`, `V^{-\\top}`, `V\\operatorname{diag}` and
-  `cond(V)` (likewise for `W`) are the tell-tale signs of an eigenvector matrix, which is $U$.
+- `V` (and `W`) is a direction only; `V^{-1}`, `V^{-\\top}`, `V\\operatorname{diag}`,
+  `cond(V)` and `V^\\top \\varepsilon_i` (likewise for `W`) are the tell-tale signs of an eigenvector
+  matrix, which is $U$; a value function is $v_K$, never $V_K$ or $V(x)$.
+- Issue 18's decisions: the commutation matrix is $\\Pi_{mn}$ (never $K_{mn}$ or $C_{mn}$; $C$ is an
+  output matrix); $\\rho$ is only the spectral radius (no $\\rho_i$, $\\rho_K$); $E$ carries no
+  subscripts $c$/$d$; a horizon is $\\tau$, and $T$ is the Stein operator with transposes; no
+  $\\mathrm{D}X$; the Q-function is $Q_K(x, u)$; damping is $\\delta$, never $C$.
 """
 
 from __future__ import annotations
@@ -62,12 +67,15 @@ RULES = (
               ("markdown", "`systems.scalar(sigma0=...)`")),
     ),
     Rule(
-        "commutation matrix spelled K_mn",
-        r"C_{mn}",
-        markdown=r"K_\{?(mn|nm|11|m\s*n)\}?(?![A-Za-z])",
-        code=r"\bK_(mn|nm)\b",
-        bad=(("markdown", r"$K_{mn}$"), ("markdown", r"matrix $K_{11}$ is 1"), ("code", "K_mn = commutation(m, n)")),
-        good=(("markdown", r"$C_{mn}$, $K_\star$, $K_{ij}$"), ("code", "C_mn = commutation(m, n)")),
+        "commutation matrix spelled K_mn or C_mn",
+        r"\Pi_{mn}",
+        markdown=r"(?<![A-Za-z\\])[KC]_\{?(mn|nm|11|m\s*n|\(m,\s*n\))\}?(?![A-Za-z])",
+        code=r"\b[KC]_(mn|nm)\b",
+        bad=(("markdown", r"$K_{mn}$"), ("markdown", r"matrix $K_{11}$ is 1"), ("code", "K_mn = commutation(m, n)"),
+             ("markdown", r"$C_{mn}\operatorname{vec}X$"), ("markdown", r"matrix $C_{11}$ is $1$"),
+             ("code", "C_mn = commutation(m, n)")),
+        good=(("markdown", r"$\Pi_{mn}$, $K_\star$, $K_{ij}$, $C x$"), ("code", "Pi = commutation(m, n)"),
+              ("markdown", r"$\Pi_{11} = 1$ and $y = Cx$")),
     ),
     Rule(
         "K_s (a stiffness matrix) next to the gain K",
@@ -86,12 +94,76 @@ RULES = (
     Rule(
         "V or W (directions) used as an eigenvector matrix",
         r"U \operatorname{diag}(\lambda) U^{-1}",
-        markdown=r"(?<![A-Za-z\\])[VW]\s*\^\{?-(1|\\top)|(?<![A-Za-z\\])[VW]\s*\\operatorname\{diag\}|cond\}?\$?\s*\(\s*[VW]\s*\)",
+        markdown=r"(?<![A-Za-z\\])[VW]\s*\^\{?-(1|\\top)|(?<![A-Za-z\\])[VW]\s*\\operatorname\{diag\}|cond\}?\$?\s*\(\s*[VW]\s*\)"
+        r"|(?<![A-Za-z\\])[VW]\s*\^\{?\\top\}?\s*\\(var)?epsilon",
         bad=(("markdown", r"$A_K = V\operatorname{diag}(\lambda)V^{-1}$"), ("markdown", r"$X = V^{-\top} Y$"),
              ("markdown", r"$\operatorname{cond}(V)$"), ("markdown", r"$A = W \operatorname{diag}(\lambda) W^{-1}$"),
-             ("markdown", r"$\operatorname{cond}(W)$")),
+             ("markdown", r"$\operatorname{cond}(W)$"),
+             ("markdown", r"and $\rho_i = V^\top\varepsilon_i$, so"), ("markdown", r"$V^{\top} \epsilon_i$")),
         good=(("markdown", r"direction $V$, $V^\top E$, $U^{-1}$"), ("markdown", r"$\operatorname{cond}(U)$"),
-              ("markdown", r"directions $V$ and $W$, $\langle V, W\rangle$")),
+              ("markdown", r"directions $V$ and $W$, $\langle V, W\rangle$"),
+              ("markdown", r"$z_i = U^\top\varepsilon_i$")),
+    ),
+    Rule(
+        "V used as a value function",
+        r"v_K(x)",
+        markdown=r"(?<![A-Za-z\\])V_\{?(K|\\theta|\\pi|K')\}?(?![A-Za-z])|(?<![A-Za-z\\])V\s*\(\s*x",
+        bad=(("markdown", r"the value function $V_K(x) = x^\top P x$"), ("markdown", r"$V(x_t)$")),
+        good=(("markdown", r"$v_K(x) = x^\top P x$ and a direction $V$"), ("markdown", r"$\langle V, W\rangle$")),
+    ),
+    Rule(
+        "rho with a subscript (rho is only the spectral radius)",
+        r"\mu_K",
+        markdown=r"\\rho_\{?[A-Za-z\\]",
+        bad=(("markdown", r"$\rho_i = U^\top\varepsilon_i$"), ("markdown", r"distribution $\rho_\theta$"),
+             ("markdown", r"$\mathbb{E}_{\rho_K}$")),
+        good=(("markdown", r"$\rho(\sqrt\gamma A_K) < 1$, $\mu_K$, $z_i$"), ("markdown", r"$\rho(A)^2$")),
+    ),
+    Rule(
+        "the residual letter E with a subscript c or d",
+        r"RK - \gamma B^\top P A_K",
+        markdown=r"(?<![A-Za-z\\])E_\{?[cd]\}?(?![A-Za-z])",
+        code=r"\bE_[cd]\b",
+        bad=(("markdown", r"input maps $E_c$ and $E_d$"), ("markdown", r"$E_{d} = \Phi^{-1}$"), ("code", "E_d = expm(A_c)")),
+        good=(("markdown", r"$E$, $E^\star$, $E_{ij}$, $B_d$"), ("code", "E = pt.E; B_d = 1")),
+    ),
+    Rule(
+        "T used for a horizon",
+        r"\tau",
+        markdown=r"(?<![A-Za-z\\])T\s*=\s*\d+\s*\$?\s*(time\s+)?steps|horizon\s+(of\s+)?\$T\b|horizon\s+\$T\s*=|\\sum_\{t\s*=\s*0\}\^\{?T",
+        bad=(("markdown", r"rollouts of $T = 10$ steps"), ("markdown", r"a horizon $T$"), ("markdown", r"$\sum_{t=0}^{T-1} c_t$"),
+             ("markdown", r"with horizon $T = 12$")),
+        good=(("markdown", r"rollouts of $\tau = 10$ steps"), ("markdown", r"$T^{-1}$ and $T = I_{n^2} - \gamma A_K^\top \otimes A_K^\top$"),
+              ("markdown", r"$\sum_{t=0}^{\tau-1} c_t$")),
+    ),
+    Rule(
+        "Stein operator T without its transposes",
+        r"I_{n^2} - \gamma A_K^\top \otimes A_K^\top",
+        markdown=r"(?<![A-Za-z\\])T\s*=\s*I[^=$]*?A_K\s*\\otimes\s*A_K(?!\s*\^)",
+        bad=(("markdown", r"$T = I - \gamma A_K \otimes A_K$"), ("markdown", r"$T = I_{n^2} - \gamma\,(A_K \otimes A_K)$")),
+        good=(("markdown", r"$T = I_{n^2} - \gamma\left(A_K^\top \otimes A_K^\top\right)$"),
+              ("markdown", r"$\operatorname{vec}(A_K\Sigma A_K^\top) = (A_K \otimes A_K)\operatorname{vec}\Sigma$")),
+    ),
+    Rule(
+        "directional derivative written D X (D is only the gain difference)",
+        r"dX[\Delta]",
+        markdown=r"\\mathrm\{D\}\s*[A-Za-z\\]|\\operatorname\{D\}",
+        bad=(("markdown", r"$\mathrm{D}P[\Delta]$"), ("markdown", r"$\operatorname{D}\Sigma$")),
+        good=(("markdown", r"$dP[\Delta]$ and $D = K' - K$"), ("markdown", r"$\mathrm{d}a_k/\mathrm{d}k$")),
+    ),
+    Rule(
+        "Q-function without its policy",
+        r"Q_K(x, u)",
+        markdown=r"(?<![A-Za-z\\_^])Q\s*\(\s*x\s*,\s*u\s*\)",
+        bad=(("markdown", r"the Q-function $Q(x, u)$"), ("markdown", r"$Q(x,u) = c(x, u) + \dots$")),
+        good=(("markdown", r"$Q_K(x, u)$, $Q^\star(x, u)$ and the weight $Q$"), ("markdown", r"$Q_\theta(x, u)$")),
+    ),
+    Rule(
+        "C used as a damping matrix",
+        r"\delta",
+        markdown=r"damping\s+(matrix\s+)?\$C\b|(?<![A-Za-z\\])C\s*\\dot\s*\{?q",
+        bad=(("markdown", r"the damping matrix $C$"), ("markdown", r"$M\ddot q + C\dot q + \mathcal{S} q = 0$")),
+        good=(("markdown", r"the output matrix $C$, $y = Cx$"), ("markdown", r"damping $\delta$, $\mathcal{D}\dot q$")),
     ),
     Rule(
         "residual written with the paper's letter S",

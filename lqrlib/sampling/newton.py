@@ -5,9 +5,9 @@ The exact Hessian is the derivative of the gradient ``grad J(K) = vec(2 E_K Sigm
 
 .. math::
 
-    J_1 &= \\frac{\\partial \\operatorname{vec}(2 E_{K'} \\Sigma_K)}{\\partial \\operatorname{vec} K'}
-        = 2 (\\Sigma \\otimes G) - 2 \\gamma L, \\\\
-    L &= (\\Sigma A_K^\\top \\otimes B^\\top) \\frac{\\partial \\operatorname{vec} P}{\\partial \\theta},
+    J_1 = \\frac{\\partial \\operatorname{vec}(2 E_{K'} \\Sigma_K)}{\\partial \\operatorname{vec} K'}
+        = 2 (\\Sigma \\otimes G) - 2 \\gamma L, \\qquad
+    L = (\\Sigma A_K^\\top \\otimes B^\\top) \\frac{\\partial \\operatorname{vec} P}{\\partial \\theta},
 
 because ``dE = G dK - gamma B' dP A_K``. The exact Hessian of Eqs 21-23 is
 ``2 (Sigma kron G) - 2 gamma (L + L')``, so

@@ -4,10 +4,13 @@ For the gain ``K`` the state-action value function is a quadratic plus a constan
 
 .. math::
 
-    Q_K(x, u) = z^\\top \\Theta z + q_0, \\quad z = (x, u), \\quad
+    Q_K(x, u) = z^\\top \\Theta z + q_0, \\qquad z = (x, u), \\qquad
+    q_0 = \\tfrac{\\gamma}{1-\\gamma} \\operatorname{tr}(P \\Sigma_w),
+
+.. math::
+
     \\Theta = \\begin{bmatrix} Q + \\gamma A^\\top P A & \\gamma A^\\top P B \\\\
                           \\gamma B^\\top P A & R + \\gamma B^\\top P B \\end{bmatrix},
-    \\quad q_0 = \\tfrac{\\gamma}{1-\\gamma} \\operatorname{tr}(P \\Sigma_w),
 
 with ``P = P_K`` of Eq 8. So ``Theta_uu = G = R + gamma B'PB`` and
 ``Theta_uu K - Theta_ux = R K - gamma B' P (A - B K) = E``: the Q-function holds

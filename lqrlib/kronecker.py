@@ -68,9 +68,9 @@ def gauss_newton(Sigma, R, B, P, gamma):
 
 
 def jacobian_value_matrix(Acl, E, gamma):
-    """Eq 23: ``dvec(P)/dtheta = T^{-1} [(E' kron I) K_{(m,n)} + (I kron E')]``, ``T = I - gamma Acl' kron Acl'``.
+    """Eq 23: ``dvec(P)/dtheta = T^{-1} [(E' kron I) Pi_mn + (I kron E')]``, ``T = I - gamma Acl' kron Acl'``.
 
-    ``E = R K - gamma B' P Acl`` is the residual of Eq 16 and ``K_{(m,n)}``
+    ``E = R K - gamma B' P Acl`` is the residual of Eq 16 and ``Pi_mn``
     the commutation matrix.
     """
     m, n = E.shape

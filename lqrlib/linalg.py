@@ -95,7 +95,7 @@ def kron(X, Y):
 
 
 def commutation(m, n, dtype=torch.float64, device=None):
-    """The commutation matrix ``K_{(m,n)}`` with ``K_{(m,n)} vec(X) = vec(X')`` for ``X`` m x n.
+    """The commutation matrix ``Pi_mn`` with ``Pi_mn vec(X) = vec(X')`` for ``X`` m x n.
 
     Parameters
     ----------

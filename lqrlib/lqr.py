@@ -79,7 +79,8 @@ class LQR:
     A scalar system, its optimal gain, and the gradient and Hessian there:
 
     >>> from lqrlib import LQR
-    >>> lqr = LQR([[1.1]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], [[0.0]], 0.9)
+    >>> lqr = LQR([[1.1]], [[1.0]], [[1.0]], [[1.0]],
+    ...           [[1.0]], [[0.0]], 0.9)
     >>> K = lqr.optimal_gain()
     >>> bool(lqr.discounted_radius(K) < 1)
     True

@@ -491,7 +491,8 @@ def run(
 
     >>> from lqrlib import systems
     >>> lqr = systems.pendulum()
-    >>> h = run(lqr, [[20.0, 10.0]], "gauss_newton", line_search="fixed", step_size=1.0, tol=1e-10)
+    >>> h = run(lqr, [[20.0, 10.0]], "gauss_newton",
+    ...         line_search="fixed", step_size=1.0, tol=1e-10)
     >>> h.converged
     True
     """

@@ -144,11 +144,11 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     """Lambda of Eqs 21-23 as an ``mn x mn`` matrix, in ``O(m^2 n^3)``.
 
     With ``Acl = U diag(lam) U^{-1}``, ``beta_k = U^{-1} b_k``,
-    ``rho_i = U' e_i`` (``e_i`` the i-th row of E) and
+    ``z_i = U' e_i`` (``e_i`` the i-th row of E) and
     ``Omega_pq = 1 / (1 - gamma lam_p lam_q)``, the block of
     ``L = (Sigma Acl' kron B') dvec(P)/dtheta`` that couples ``K[k, l]`` with
     ``K[i, j]`` is entry ``(j, l)`` of ``U Z_ik U^{-1} Acl Sigma``, where
-    ``Z_ik = Omega * (beta_k rho_i') + diag(Omega (rho_i * beta_k))``: the two
+    ``Z_ik = Omega * (beta_k z_i') + diag(Omega (z_i * beta_k))``: the two
     terms come from ``dP`` and its transpose. Falls back to batched
     directional solves when ``cond(U) > cond_limit(dtype, cond_max)`` (1e4 in
     float64, 84 in float32; see :func:`cond_limit`).
@@ -166,10 +166,10 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     Uinv = torch.linalg.inv(U)
     Omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])
     beta = (Uinv @ B.to(c)).mT  # (m, n): row k is beta_k
-    rho = (U.mT @ E.mT.to(c)).mT  # (m, n): row i is rho_i
+    z = (U.mT @ E.mT.to(c)).mT  # (m, n): row i is z_i
     Mhat = Uinv @ (Acl @ Sigma).to(c)
-    Z = Omega * (beta[None, :, :, None] * rho[:, None, None, :])  # [i, k, p, q]
-    Z = Z + torch.diag_embed((rho[:, None, :] * beta[None, :, :]) @ Omega)
+    Z = Omega * (beta[None, :, :, None] * z[:, None, None, :])  # [i, k, p, q]
+    Z = Z + torch.diag_embed((z[:, None, :] * beta[None, :, :]) @ Omega)
     L4 = (U @ Z @ Mhat).real  # [i, k, j, l]
     # vec index of K[i, j] is i + j*m: rows (l, k) -> l*m + k, columns (j, i).
     L = L4.permute(3, 1, 2, 0).reshape(n * m, n * m)

@@ -234,7 +234,7 @@ def test_chapter_follows_the_notation(path):
 
 DOCSTRING_RULES = {
     "initial covariance spelled S0 (use Sigma0)": r"\bS0\b",
-    "commutation matrix spelled K_mn (use K_{(m,n)})": r"\bK_mn\b",
+    "commutation matrix spelled K_mn (use Pi_mn)": r"\bK_mn\b",
 }
 
 
@@ -282,4 +282,4 @@ def test_api_docstrings_follow_the_notation_page(modname):
 def test_docstring_rules_catch_their_examples():
     assert re.search(DOCSTRING_RULES["initial covariance spelled S0 (use Sigma0)"], "tr(P S0)")
     assert not re.search(DOCSTRING_RULES["initial covariance spelled S0 (use Sigma0)"], "tr(P Sigma0)")
-    assert re.search(DOCSTRING_RULES["commutation matrix spelled K_mn (use K_{(m,n)})"], "(S' kron I) K_mn")
+    assert re.search(DOCSTRING_RULES["commutation matrix spelled K_mn (use Pi_mn)"], "(S' kron I) K_mn")

@@ -57,7 +57,7 @@ def test_pendulum_claims(threads, seed):
     for rule, hs in comp.histories.items():
         assert all(h.converged for h in hs), rule
         mean = statistics.fmean(h.iterations for h in hs)
-        # the gradient count differs from the listing by 0.6 (see the reruns
+        # the gradient count differs from the listing by 0.6 (see the reproducing
         # chapter: the listing's line search decides on two rounded costs)
         margin = 1.0 if rule == "gradient" else 0.5
         assert abs(mean - LISTING[rule]) <= margin, (rule, mean)
@@ -68,7 +68,7 @@ def test_pendulum_claims(threads, seed):
             assert h.error[-1] < tol, (rule, h)
 
 
-# -- the random 8 x 3 system (book/pendulum.ipynb, book/reruns.ipynb) -------
+# -- the random 8 x 3 system (book/reproducing.ipynb) -----------------------
 
 
 @pytest.mark.parametrize("seed", PERTURBATIONS)

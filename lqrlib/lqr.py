@@ -86,7 +86,8 @@ class LQR:
     True
     >>> bool(lqr.grad(K).abs().max() < 1e-10)
     True
-    >>> bool((lqr.hessian(K) - lqr.hessian(K, backend="kronecker")).abs().max() < 1e-10)
+    >>> H = lqr.hessian(K)
+    >>> bool((H - lqr.hessian(K, backend="kronecker")).abs().max() < 1e-10)
     True
     """
 

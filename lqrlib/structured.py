@@ -160,7 +160,8 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     """
     m, n = E.shape
     lam, U = torch.linalg.eig(Acl)
-    if float(torch.linalg.cond(U.detach())) > cond_limit(E.dtype, cond_max):  # detach: no requires_grad warning
+    # detached: a condition number needs no graph (and float() of one would warn)
+    if float(torch.linalg.cond(U.detach())) > cond_limit(E.dtype, cond_max):
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
     c = U.dtype
     Uinv = torch.linalg.inv(U)

@@ -135,7 +135,10 @@ def shear_building_model(
     .. math::
 
         A_c = \\begin{bmatrix} 0 & I \\\\ -\\Phi M^{-1} \\mathcal{S} \\Phi^{-1} & -\\Phi M^{-1} \\mathcal{C} \\Phi^{-1}
-        \\end{bmatrix}, \\quad
+        \\end{bmatrix},
+
+    .. math::
+
         B_c = \\begin{bmatrix} 0 \\\\ \\Phi M^{-1} b \\end{bmatrix}, \\quad
         B_{g,c} = \\begin{bmatrix} 0 \\\\ -e_1 \\end{bmatrix}.
 

@@ -204,6 +204,13 @@ def _check_digits(digits):
         raise ValueError(f"digits must be a positive int, got {digits!r}")
 
 
+def _special(x):
+    """``"0"``, ``"inf"`` or ``"-inf"`` for the values no format needs digits for."""
+    if x == 0:
+        return "0"
+    return "inf" if x > 0 else "-inf"
+
+
 def sci(x, digits=2):
     """``x`` in e-notation with ``digits`` significant digits: ``"1.2e-9"``.
 
@@ -217,10 +224,8 @@ def sci(x, digits=2):
     """
     x = _check_real(x, "x")
     _check_digits(digits)
-    if x == 0:
-        return "0"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
+    if x == 0 or math.isinf(x):
+        return _special(x)
     mant, exp = f"{x:.{digits - 1}e}".split("e")
     return f"{mant}e{int(exp)}"
 
@@ -239,10 +244,8 @@ def sig(x, digits=3):
     """
     x = _check_real(x, "x")
     _check_digits(digits)
-    if x == 0:
-        return "0"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
+    if x == 0 or math.isinf(x):
+        return _special(x)
     rounded = float(f"{x:.{digits - 1}e}")
     if not 1e-4 <= abs(rounded) < 1e6:
         return sci(x, digits)

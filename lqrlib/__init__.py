@@ -14,11 +14,10 @@ Sign convention: a direction ``D`` is added, ``K_next = K + a D``, and every
 function that returns a direction returns a descent direction
 (:mod:`lqrlib.optimizers`).
 
-Accuracy contract: every returned value is accurate (1e-6 relative in
-float64, 1e-2 in float32, measured against the size of the terms that cancel
-in it), or lqrlib emits :class:`IllConditionedWarning`, or it raises a clear
-and true error; the contract is stated in full in the docstring of
-:class:`IllConditionedWarning`. Half precision is refused.
+Accuracy: every returned value is accurate, or lqrlib emits
+:class:`IllConditionedWarning`, or it raises a clear and true error; the
+contract (what "accurate" means, per quantity and dtype) is stated once, in
+the docstring of :class:`IllConditionedWarning`. Half precision is refused.
 """
 
 from .errors import (

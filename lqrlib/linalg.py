@@ -6,9 +6,9 @@ for ``K`` of shape ``(m, n)`` the entry ``K[i, j]`` sits at ``theta[i + j*m]``
 and ``vec(A X B) = (B' kron A) vec(X)``.
 
 Stein solves go by doubling, with a backward-stable Schur fallback for
-strongly non-normal operators; :class:`SteinSolver` documents the accuracy
-contract of the library and when :class:`lqrlib.IllConditionedWarning` is
-emitted (:data:`WARN_RTOL`: 1e-6 in float64, 1e-2 in float32).
+strongly non-normal operators; :class:`SteinSolver` documents when its
+solves emit :class:`lqrlib.IllConditionedWarning` (the accuracy contract is
+stated in that class's docstring; :data:`WARN_RTOL` holds its bounds).
 """
 
 from __future__ import annotations
@@ -288,7 +288,7 @@ class SteinSolver:
     ``max_t |F^t|_2^2``. The relative error of what lqrlib computes from the
     solves (cost, gradient, Hessian) is expected below
     ``ERROR_FACTOR * condition * eps``; when that exceeds :func:`warn_rtol`
-    (1e-6 in float64, 1e-2 in float32), the constructor emits
+    (the contract's bound for the dtype), the constructor emits
     :class:`lqrlib.IllConditionedWarning` (see :meth:`check_conditioning`:
     on the doubling path the check costs two vector norms per solve and no
     extra solve; :attr:`condition` itself is computed only on request or on

@@ -56,7 +56,7 @@ $(STAMP): requirements.txt pyproject.toml
 	@touch $@
 
 lint: venv
-	$(VENV)/bin/ruff check lqrlib tests bench book/protocols.py
+	$(VENV)/bin/ruff check lqrlib tests bench book
 
 test: test-lib test-notebooks
 

@@ -45,7 +45,7 @@ import numpy as np
 import torch
 
 from .errors import IllConditionedWarning, NotStabilizingError
-from .linalg import ERROR_FACTOR, WARN_RTOL, SteinSolver, _user_stacklevel, unvec, vec, warn_rtol
+from .linalg import ERROR_FACTOR, WARN_RTOL, SteinSolver, _user_stacklevel, unvec, warn_rtol
 
 __all__ = [
     "ENABLED",
@@ -114,6 +114,17 @@ def _np64(t):
     return t.cpu().double().numpy()
 
 
+def _system_data(lqr):
+    """``B``, ``R`` (numpy), ``tr Q`` and ``|B|_F``, cached on the system while its tensors stay the same."""
+    c = lqr.__dict__.get("_conditioning_system")
+    if c is None or c[0] is not lqr.B or c[1] is not lqr.R or c[2] is not lqr.Q:
+        B, R = _np64(lqr.B), _np64(lqr.R)
+        vals = (B, R, float(np.trace(_np64(lqr.Q))), math.sqrt(float(np.vdot(B, B))))
+        c = (lqr.B, lqr.R, lqr.Q, vals)
+        lqr.__dict__["_conditioning_system"] = c
+    return c[3]
+
+
 def _data(pt):
     """Products and norms shared by every estimate at ``pt``, computed once (two ``n^3`` products).
 
@@ -129,25 +140,27 @@ def _data(pt):
     if d is not None:
         return d
     s, g = pt.lqr, pt.lqr.gamma
-    P, S, E, Acl, B, K, R, G, Q = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, s.B, pt.K, s.R, pt.G, s.Q))
+    B, R, trQ, nB = _system_data(s)
+    P, S, E, Acl, K = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, pt.K))
 
     def fro(X):
         return math.sqrt(float(np.vdot(X, X)))
 
     BP = B.T @ P
     BPA = BP @ Acl
+    BPB = BP @ B
     RK = R @ K
     nS = fro(S)
     AS = Acl @ S
     d = {
         "K": K,
-        "nP": fro(P), "nS": nS, "nG": fro(G), "nB": fro(B), "nA": fro(Acl), "nE": fro(E),
+        "nP": fro(P), "nS": nS, "nG": fro(R + g * BPB), "nB": nB, "nA": fro(Acl), "nE": fro(E),
         "nAS": fro(AS),
-        "trS": float(np.trace(S)),
+        "trS": float(S.trace()),
         "sE": fro(RK) + g * fro(BPA),
         "sgrad": 2 * (fro(RK @ S) + g * fro(BPA @ S)),
-        "tBPB": float(np.vdot(BP.T, B)),
-        "tAPA": max(float(np.trace(P - Q) - np.vdot(K, RK)) / g, 0.0),  # tr(Acl' P Acl)
+        "tBPB": float(BPB.trace()),
+        "tAPA": max(float(P.trace() - trQ - np.vdot(K, RK)) / g, 0.0),  # tr(Acl' P Acl)
         "tASPAS": float(np.vdot(P @ AS, AS)),  # tr(Sigma Acl' P Acl Sigma)
         "tESE": float(np.vdot(E @ S, E)),
     }
@@ -252,8 +265,36 @@ def _relative(pt, q, lam_norm):
     }
 
 
+_FINFO = {}
+
+
+def _finfo(dtype):
+    """``(eps, tiny)`` of ``dtype``, cached (``torch.finfo`` is slow to construct)."""
+    f = _FINFO.get(dtype)
+    if f is None:
+        fi = torch.finfo(dtype)
+        f = _FINFO[dtype] = (fi.eps, fi.tiny)
+    return f
+
+
+def _free_relative(pt, what, lam_norm, dtype):
+    """``_relative(pt, _cached(pt, "free"), lam_norm)[what]``, computing only that entry."""
+    dE, dgrad, dlam, dH_gn, cond = _cached(pt, "free")
+    d, g = _data(pt), pt.lqr.gamma
+    eps, tiny = _finfo(dtype)
+    f = ESTIMATE_FACTOR
+    if what == "E":
+        return f * dE / max(d["sE"], tiny)
+    if what == "grad":
+        return f * dgrad / max(d["sgrad"], tiny)
+    sH = 2 * d["nS"] * d["nG"] + g * lam_norm
+    return f * (g * dlam + dH_gn + eps * cond * g * lam_norm) / max(sH, tiny)
+
+
 def _cached(pt, kind):
     key = "_conditioning_" + kind
+    if key not in pt.__dict__:
+        _data(pt)  # computing E first runs its own check, which may fill this cache (then once is enough)
     if key not in pt.__dict__:
         W = _exact_factors(pt) if kind == "exact" else _free_factors(pt)
         pt.__dict__[key] = _quantities(pt, W)
@@ -297,13 +338,17 @@ def check(pt, what, lam_norm=None):
     """
     if not ENABLED:
         return
-    done = pt.__dict__.setdefault("_checked", set())
-    if what in done or "_warned" in pt.__dict__:
+    pd = pt.__dict__
+    done = pd.get("_checked")
+    if done is None:
+        done = pd["_checked"] = set()
+    if what in done or "_warned" in pd:
         return
     done.add(what)
-    bound = WARN_RTOL.get(pt.lqr.dtype, 1e-2)
+    dtype = pt.lqr.A.dtype
+    bound = WARN_RTOL.get(dtype, 1e-2)
     lam = 0.0 if lam_norm is None else lam_norm
-    if _relative(pt, _cached(pt, "free"), lam)[what] <= bound:
+    if _free_relative(pt, what, lam, dtype) <= bound:
         return
     est = _relative(pt, _cached(pt, "exact"), lam)
     if est[what] > bound:
@@ -327,13 +372,13 @@ def check_hvp(pt, V, HV):
     """
     if not ENABLED or "hessian" in pt.__dict__.get("_checked", ()) or "_warned" in pt.__dict__:
         return
-    with torch.no_grad():
-        V, HV = V.detach(), HV.detach()
-        nV = float(torch.linalg.vector_norm(V))
-        if nV == 0:
-            return
-        lam_v = HV - 2 * pt.G.detach() @ V @ pt.Sigma.detach()
-        lam = float(torch.linalg.vector_norm(lam_v)) / (pt.lqr.gamma * nV)
+    # on the host: a few small products, whose torch dispatch would dominate for small n
+    V, HV, G, S = _np64(V), _np64(HV), _np64(pt.G), _np64(pt.Sigma)
+    nV = math.sqrt(float(np.vdot(V, V)))
+    if nV == 0:
+        return
+    lam_v = HV - 2 * (G @ V @ S)
+    lam = math.sqrt(float(np.vdot(lam_v, lam_v))) / (pt.lqr.gamma * nV)
     check(pt, "hessian", lam)
 
 
@@ -349,7 +394,9 @@ def kronecker_solve(T, rhs, what="the Kronecker solve"):
 
     ``T = I - gamma (M kron M)``; ``T^{-1}`` is a positive map, so its norm on
     symmetric matrices is ``|T^{-1}(I)|_2`` (exactly), one extra solve of
-    order ``n^2`` with the LU already computed. Warns
+    order ``n^2`` with the LU already computed (its Frobenius norm, an upper
+    bound, decides first; the eigenvalue problem only when it cannot rule a
+    warning out). Warns
     (:class:`lqrlib.IllConditionedWarning`) when
     ``ERROR_FACTOR * cond * eps`` exceeds :func:`lqrlib.linalg.warn_rtol`, as
     :class:`lqrlib.linalg.SteinSolver` does.
@@ -360,15 +407,21 @@ def kronecker_solve(T, rhs, what="the Kronecker solve"):
     if ENABLED:
         nn = T.shape[0]
         n = math.isqrt(nn)
-        eye = torch.eye(n, dtype=T.dtype, device=T.device)
+        eps = torch.finfo(T.dtype).eps
+        bound = warn_rtol(T.dtype)
         with torch.no_grad():
-            W = unvec(torch.linalg.lu_solve(LU.detach(), piv, vec(eye).unsqueeze(-1)).squeeze(-1), n, n)
+            # vec(I) as a column (I is symmetric, so the stacking order does not matter)
+            w = torch.linalg.lu_solve(LU.detach(), piv, torch.eye(n, dtype=T.dtype, device=T.device).reshape(nn, 1))
+            # |W|_F >= |(W + W')/2|_F >= lmax((W + W')/2), and finite only if every entry is:
+            # when it already rules the warning out, the eigenvalue problem is not needed
+            if ERROR_FACTOR * float(torch.linalg.vector_norm(w)) * eps <= bound:
+                return X
+            W = unvec(w.squeeze(-1), n, n)
         Wn = _np64(W)
         cond = float(np.linalg.eigvalsh((Wn + Wn.T) / 2)[-1]) if np.all(np.isfinite(Wn)) else math.inf
         if not math.isfinite(cond):
             cond = math.inf
-        est = ERROR_FACTOR * cond * torch.finfo(T.dtype).eps
-        bound = warn_rtol(T.dtype)
+        est = ERROR_FACTOR * cond * eps
         if est > bound:
             warnings.warn(
                 f"ill-conditioned problem: {what} (an LU of order n^2) has condition at least {cond:.3g} "
@@ -446,21 +499,24 @@ def _gain_error_free(lqr, K, P):
     eps max_i P_ii tr(B'PB)^{1/2} tr(Acl'P Acl)^{1/2} / lmin``. Infinite if
     ``Q + K'RK`` is singular.
     """
-    g, eps = lqr.gamma, torch.finfo(lqr.dtype).eps
-    with torch.no_grad():
-        q = float(torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)[0])
-        if not q > 0:
-            return math.inf
-        Acl = lqr.A - lqr.B @ K
-        PB, PA = P @ lqr.B, P @ Acl
-        G = lqr.R + g * lqr.B.mT @ PB
-        gmin = float(torch.linalg.eigvalsh(G)[0])
-        if not gmin > 0:
-            return math.inf
-        bound = float(torch.diagonal(P).abs().max()) / q * math.sqrt(
-            max(float((lqr.B * PB).sum()), 0.0) * max(float((Acl * PA).sum()), 0.0))
-        dK = g * eps * bound / gmin
-        size = max(_fro(K), _fro(torch.linalg.solve(G, g * lqr.B.mT @ P @ lqr.A)), torch.finfo(lqr.dtype).tiny)
+    g = lqr.gamma
+    eps, tiny = _finfo(lqr.dtype)
+    # on the host: a few small products and two m x m / n x n eigenvalue problems
+    A, B, Q, R, K, P = (_np64(x) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, K, P))
+    q = float(np.linalg.eigvalsh(Q + K.T @ R @ K)[0])
+    if not q > 0:
+        return math.inf
+    Acl = A - B @ K
+    PB, PA = P @ B, P @ Acl
+    G = R + g * (B.T @ PB)
+    gmin = float(np.linalg.eigvalsh(G)[0])
+    if not gmin > 0:
+        return math.inf
+    bound = float(np.abs(np.diagonal(P)).max()) / q * math.sqrt(
+        max(float(np.vdot(B, PB)), 0.0) * max(float(np.vdot(Acl, PA)), 0.0))
+    dK = g * eps * bound / gmin
+    X = np.linalg.solve(G, g * (B.T @ P @ A))
+    size = max(math.sqrt(float(np.vdot(K, K))), math.sqrt(float(np.vdot(X, X))), tiny)
     return ESTIMATE_FACTOR * dK / size
 
 

@@ -568,6 +568,15 @@ def _check_common(grad_tol, max_iter):
     return check_positive_float(grad_tol, "grad_tol"), check_positive_int(max_iter, "max_iter", minimum=0)
 
 
+def _record(rec, pt, evals, t0):
+    """Append the iterate at ``pt`` to ``rec``: theta, cost, |grad|, evaluations so far, time since ``t0``."""
+    rec["theta"].append(pt.theta.detach().cpu().numpy())
+    rec["cost"].append(float(pt.cost))
+    rec["grad"].append(float(pt.grad.norm()))
+    rec["evals"].append(evals)
+    rec["time"].append(time.perf_counter() - t0)
+
+
 def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol=1e-8, max_iter=100,
         damping="diagonal", armijo=None):
     """Run one rule in ``theta`` from ``theta0`` until ``|grad| max(|theta|, 1) / J <= grad_tol``.
@@ -633,11 +642,7 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
     evals, hvps, deltas, picks = 1, 0, [], []
     converged, reason, last = False, "max_iter reached", a0
     for k in range(max_iter + 1):
-        gn = float(pt.grad.norm())
-        for key, val in zip(rec, (pt.theta.detach().cpu().numpy(), float(pt.cost), gn, None, evals,
-                                  time.perf_counter() - t0)):
-            if key != "step":
-                rec[key].append(val)
+        _record(rec, pt, evals, t0)
         if relative_gradient(pt) <= grad_tol:
             converged, reason = True, f"relative gradient <= {grad_tol:g}"
             break
@@ -716,10 +721,7 @@ def classical_iteration(lqr, policy, theta0, grad_tol=1e-8, max_iter=100):
     rec = {"theta": [], "cost": [], "grad": [], "evals": [], "time": []}
     converged, reason = False, "max_iter reached"
     for k in range(max_iter + 1):
-        gn = float(pt.grad.norm())
-        for key, val in zip(rec, (pt.theta.detach().cpu().numpy(), float(pt.cost), gn, k + 1,
-                                  time.perf_counter() - t0)):
-            rec[key].append(val)
+        _record(rec, pt, k + 1, t0)
         if relative_gradient(pt) <= grad_tol:
             converged, reason = True, f"relative gradient <= {grad_tol:g}"
             break

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from . import kronecker, structured
+from . import conditioning, kronecker, structured
 from .linalg import unvec, vec
 
 __all__ = ["BACKENDS", "STRUCTURED", "KRONECKER"]
@@ -42,8 +42,12 @@ STRUCTURED = SimpleNamespace(
 #: The paper's Kronecker forms as written (:mod:`lqrlib.kronecker`), for checking and small n.
 KRONECKER = SimpleNamespace(
     name="kronecker",
-    value_matrix=lambda pt: kronecker.value_matrix(pt.Acl, pt.lqr.Q, pt.lqr.R, pt.K, pt.lqr.gamma),
-    state_covariance=lambda pt: kronecker.state_covariance(pt.Acl, pt.lqr.Sigma_eff, pt.lqr.gamma),
+    value_matrix=lambda pt: kronecker.value_matrix(
+        pt.Acl, pt.lqr.Q, pt.lqr.R, pt.K, pt.lqr.gamma, conditioning.weight_floors(pt.lqr)[0]
+    ),
+    state_covariance=lambda pt: kronecker.state_covariance(
+        pt.Acl, pt.lqr.Sigma_eff, pt.lqr.gamma, conditioning.weight_floors(pt.lqr)[1]
+    ),
     gauss_newton=lambda pt: kronecker.gauss_newton(pt.Sigma, pt.lqr.R, pt.lqr.B, pt.P, pt.lqr.gamma),
     transition_term=lambda pt: kronecker.transition_term(pt.Acl, pt.lqr.B, pt.Sigma, pt.E, pt.lqr.gamma),
     hvp=_kronecker_hvp,

@@ -26,9 +26,11 @@ sides:
   (|T^{-1}(B B')| |T^{-1}(X X')|)^{1/2}``),
 
 each relative to the size of the terms that cancel in the quantity (see
-:func:`scales`). Everything is ``O(n^3)``: a handful of products and, only
-when a free bound cannot rule a warning out, four extra Stein solves with the
-powers (or Schur factors) already computed.
+:func:`scales`). :func:`check` decides in three tiers, each an upper bound
+of the next, and stops at the first that rules a warning out: the free
+sandwich on four norms (``|P|``, ``|E|``, ``|K|``, ``|Sigma|``; enough for
+well-scaled problems), the same sandwich on two ``n^3`` products, and four
+extra Stein solves with the powers (or Schur factors) already computed.
 
 The literal path (:mod:`lqrlib.kronecker`) solves with an LU of the
 ``n^2 x n^2`` operator; :func:`kronecker_solve` adds the condition estimate
@@ -51,11 +53,12 @@ __all__ = [
     "ENABLED",
     "ESTIMATE_FACTOR",
     "check",
-    "check_gain",
+    "check_optimal_gain",
     "check_hvp",
     "estimates",
     "gain_forward_error",
     "kronecker_solve",
+    "weight_floors",
     "scales",
 ]
 
@@ -72,19 +75,10 @@ def _n2(X):
     return float(torch.linalg.matrix_norm(X.detach(), 2)) if X.numel() else 0.0
 
 
-def _fro(X):
-    return float(torch.linalg.vector_norm(X.detach())) if X.numel() else 0.0
-
-
 def _root_top(X):
     """``|X|_2^{1/2}`` for a (numerically) PSD ``X``: ``|W^{1/2} Y|_2`` when ``X = Y' W Y``."""
     X = X.detach()
     return math.sqrt(max(float(torch.linalg.eigvalsh((X + X.mT) / 2)[-1]), 0.0))
-
-
-def _root_trace(X):
-    """``tr(X)^{1/2} >= |X|_2^{1/2}`` for a PSD ``X`` (no eigenvalue problem)."""
-    return math.sqrt(max(float(torch.diagonal(X.detach(), dim1=-2, dim2=-1).sum()), 0.0))
 
 
 def _plain_solve(pt, C, adjoint):
@@ -99,38 +93,136 @@ def _plain_solve(pt, C, adjoint):
         return stein._factors.solve(C, adjoint)
 
 
-def _lambda_min(lqr, key):
-    """Smallest eigenvalue of ``lqr.Q`` or ``lqr.Sigma_eff``, cached on the system (they do not change)."""
-    cache = lqr.__dict__.setdefault("_conditioning_min", {})
-    if key not in cache:
-        cache[key] = float(np.linalg.eigvalsh(_np64(getattr(lqr, key)))[0])
-    return cache[key]
-
-
 def _np64(t):
-    t = t.detach()
-    if t.dtype == torch.float64 and t.device.type == "cpu":
-        return t.numpy()  # no copy
-    return t.cpu().double().numpy()
+    if t.is_cpu and t.dtype is torch.float64:
+        return (t.detach() if t.requires_grad else t).numpy()  # no copy
+    return t.detach().cpu().double().numpy()
 
 
-def _system_data(lqr):
-    """``B``, ``R`` (numpy), ``tr Q`` and ``|B|_F``, cached on the system while its tensors stay the same."""
+_vn = torch.linalg.vector_norm
+
+
+def _plain(X):
+    """``X`` without its graph; detaching (which costs more than a small norm) only a tensor that has one."""
+    return X.detach() if X.requires_grad else X
+
+
+def _norm(X):
+    """``|X|_F`` as a float."""
+    return _vn(_plain(X)).item()
+
+
+def _lmin(X, eps):
+    """Smallest eigenvalue of a symmetric PSD ``X``, or 0 where it is zero up to rounding (``n eps |X|_2``).
+
+    A rounding-level eigenvalue is no bound: ``1 / lmin`` would then be a
+    number without meaning, and the bounds that divide by it would not hold.
+    """
+    lam = np.linalg.eigvalsh(X)
+    return float(lam[0]) if lam[0] > X.shape[0] * eps * max(abs(lam[-1]), abs(lam[0])) else 0.0
+
+
+class _System:
+    """The system's matrices on the host and the constants the estimates use, computed once.
+
+    ``q``, ``sm``, ``rmin`` are the smallest eigenvalues of Q, ``Sigma_eff``
+    and R (0 where zero up to rounding); ``rtop = |R|_2``; ``nRF = |R|_F``; ``nA = |A|_F``; ``nB = |B|_F``;
+    ``trQ``, ``trR`` the traces.
+    """
+
+    def __init__(self, lqr):
+        self.key = (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma)
+        self.A, self.B, self.Q, self.R = (_np64(x) for x in (lqr.A, lqr.B, lqr.Q, lqr.R))
+        self.eps = torch.finfo(lqr.dtype).eps
+        r = np.linalg.eigvalsh(self.R)
+        self.q = _lmin(self.Q, self.eps)
+        self.sm = _lmin(_np64(lqr.Sigma_eff), self.eps)
+        self.rmin, self.rtop = float(r[0]), float(r[-1])
+        self.nRF = float(np.linalg.norm(self.R))
+        self.nB = math.sqrt(float(np.vdot(self.B, self.B)))
+        self.nA = math.sqrt(float(np.vdot(self.A, self.A)))
+        self.trQ, self.trR = float(np.trace(self.Q)), float(np.trace(self.R))
+        with torch.no_grad():
+            self.eye = torch.eye(lqr.n, dtype=lqr.dtype, device=lqr.device)
+            self.BBt = lqr.B @ lqr.B.mT
+
+
+def _system(lqr):
+    """The :class:`_System` of ``lqr``, cached on it while its tensors stay the same objects."""
     c = lqr.__dict__.get("_conditioning_system")
-    if c is None or c[0] is not lqr.B or c[1] is not lqr.R or c[2] is not lqr.Q:
-        B, R = _np64(lqr.B), _np64(lqr.R)
-        vals = (B, R, float(np.trace(_np64(lqr.Q))), math.sqrt(float(np.vdot(B, B))))
-        c = (lqr.B, lqr.R, lqr.Q, vals)
-        lqr.__dict__["_conditioning_system"] = c
-    return c[3]
+    if c is not None:
+        k = c.key
+        if (k[0] is lqr.A and k[1] is lqr.B and k[2] is lqr.Q and k[3] is lqr.R and k[4] is lqr.Sigma0
+                and k[5] is lqr.Sigma_w and k[6] == lqr.gamma):
+            return c
+    c = lqr.__dict__["_conditioning_system"] = _System(lqr)
+    return c
+
+
+def _bounds(pt):
+    """Tier 1: the data of :func:`_data` bounded by four norms, no product.
+
+    Upper bounds (the plain keys) and lower bounds (``*_lo``) of every
+    quantity :func:`_data` computes, from ``|P|``, ``|E|``, ``|K|`` and,
+    once the point has it, ``|Sigma|`` (Frobenius norms), with constants of
+    the system: ``tr X <= n^{1/2} |X|``; ``tr(B'PB) <= |P| |B|^2``;
+    ``tr(Acl'P Acl) = (tr P - tr Q - <K, RK>) / gamma <= (tr P - tr Q) /
+    gamma`` (Eq 8); ``|Acl| <= |A| + |B| |K|``; ``|B'P Acl| <= (tr(B'PB)
+    tr(Acl'P Acl))^{1/2}``; ``tr(Sigma X'PX Sigma) <= |Sigma|^2
+    tr(X'PX)``; ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|, |E|)``;
+    ``Sigma >= Sigma_eff``; ``|G| >= |R|``. Each difference carries its own
+    rounding. Without Sigma only the residual E is bounded.
+    """
+    pt.E  # noqa: B018 - computing E runs its own check, which fills the cache
+    pd = pt.__dict__
+    has_S = "Sigma" in pd
+    d = pd.get("_conditioning_bounds")
+    if d is not None and d["has_S"] == has_S:
+        return d
+    s, g, sy = pt.lqr, pt.lqr.gamma, _system(pt.lqr)
+    n = s.n
+    # one reduction each (measured: within the point's torch work, fewer and smaller
+    # calls than stacking, a Gram matrix or a copy to numpy)
+    P, E, K = pt.P, pt.E, pt.K
+    if P.requires_grad or E.requires_grad or K.requires_grad:
+        P, E, K = P.detach(), E.detach(), K.detach()
+    nP, nE, nK = _vn(P).item(), _vn(E).item(), _vn(K).item()
+    eps, rn = _finfo(s.dtype)[0], math.sqrt(n)
+    trP = rn * nP
+    tBPB = nP * sy.nB**2
+    tAPA = (max(trP - sy.trQ, 0.0) + n * eps * (trP + sy.trQ)) / g
+    nBPA = math.sqrt(tBPB * tAPA)
+    nA = sy.nA + sy.nB * nK
+    sE_lo = max(sy.rmin * nK, nE)
+    d = {
+        "has_S": has_S, "cheap": True,
+        "nP": nP, "nA": nA, "nE": nE, "nB": sy.nB, "tBPB": tBPB, "tAPA": tAPA,
+        "sE": sy.rtop * nK + g * nBPA, "sE_lo": sE_lo, "nG": sy.nRF + g * tBPB, "nG_lo": sy.nRF,
+    }
+    if has_S:
+        nS = _norm(pt.Sigma)
+        d.update(nS=nS, trS=rn * nS, nAS=nA * nS, tASPAS=nS**2 * tAPA, tESE=nS * nE**2,
+                 sgrad=2 * nS * (sy.rtop * nK + g * nBPA), sgrad_lo=2 * sy.sm * sE_lo)
+    else:  # E only: Sigma's factors unbounded (its branch of each sandwich unused)
+        inf = math.inf
+        d.update(nS=inf, trS=inf, nAS=inf, tASPAS=inf, tESE=inf, sgrad=inf, sgrad_lo=0.0)
+    pd["_conditioning_bounds"] = d
+    return d
+
+
+def _dot(X, Y):
+    return torch.vdot(X.reshape(-1), Y.reshape(-1))
 
 
 def _data(pt):
-    """Products and norms shared by every estimate at ``pt``, computed once (two ``n^3`` products).
+    """Tier 2: norms, traces and inner products shared by every estimate at ``pt``, computed once.
 
-    In numpy on the host: these are a handful of small products whose torch
-    dispatch overhead would otherwise dominate for small ``n``. No
-    more is needed: Eq 8 itself gives ``Acl' P Acl = (P - Q - K'RK) / gamma``.
+    Two ``n^3`` products (``Acl Sigma`` and ``P Acl Sigma``) and ``O(m n^2)``
+    more. No more is needed: ``gamma B'P Acl = RK - E``, ``tr(B'PB) = <P,
+    BB'>``, and Eq 8 gives ``Acl' P Acl = (P - Q - K'RK) / gamma``. Each
+    scalar is one torch reduction (measured: within the point's torch work
+    these cost less than a stacked Gram matrix or a copy to numpy). Computed
+    values are their own bounds (``*_lo`` equal the plain keys).
     """
     d = pt.__dict__.get("_conditioning_data")
     if d is not None:
@@ -139,30 +231,27 @@ def _data(pt):
     d = pt.__dict__.get("_conditioning_data")
     if d is not None:
         return d
-    s, g = pt.lqr, pt.lqr.gamma
-    B, R, trQ, nB = _system_data(s)
-    P, S, E, Acl, K = (_np64(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, pt.K))
-
-    def fro(X):
-        return math.sqrt(float(np.vdot(X, X)))
-
-    BP = B.T @ P
-    BPA = BP @ Acl
-    BPB = BP @ B
-    RK = R @ K
-    nS = fro(S)
-    AS = Acl @ S
+    s, g, sy = pt.lqr, pt.lqr.gamma, _system(pt.lqr)
+    P, S, E, Acl, K, G = (_plain(x) for x in (pt.P, pt.Sigma, pt.E, pt.Acl, pt.K, pt.G))
+    RK = s.R @ K
+    AS, ES, RKS = Acl @ S, E @ S, RK @ S
+    nP, nS, nA, nAS, trP, trS, nE, nRK, nBPA, nRKS, nBPAS, nK, nG, pBB, kRK, tASPAS, tESE = (float(x) for x in (
+        _vn(P), _vn(S), _vn(Acl), _vn(AS), P.trace(), S.trace(), _vn(E), _vn(RK),
+        _vn(RK - E), _vn(RKS), _vn(RKS - ES), _vn(K), _vn(G),  # gamma |B'P Acl| = |RK - E|, and with Sigma
+        _dot(P, sy.BBt), _dot(K, RK), _dot(P @ AS, AS), _dot(ES, E)))
+    n, eps = s.n, _finfo(s.dtype)[0]
+    rP = n * eps * nP  # rounding of inner products with P, per unit of the other factor
+    sE, sgrad = nRK + nBPA, 2 * (nRKS + nBPAS)
     d = {
-        "K": K,
-        "nP": fro(P), "nS": nS, "nG": fro(R + g * BPB), "nB": nB, "nA": fro(Acl), "nE": fro(E),
-        "nAS": fro(AS),
-        "trS": float(S.trace()),
-        "sE": fro(RK) + g * fro(BPA),
-        "sgrad": 2 * (fro(RK @ S) + g * fro(BPA @ S)),
-        "tBPB": float(BPB.trace()),
-        "tAPA": max(float(P.trace() - trQ - np.vdot(K, RK)) / g, 0.0),  # tr(Acl' P Acl)
-        "tASPAS": float(np.vdot(P @ AS, AS)),  # tr(Sigma Acl' P Acl Sigma)
-        "tESE": float(np.vdot(E @ S, E)),
+        "has_S": True, "cheap": False,
+        "nP": nP, "nS": nS, "nG": nG, "nG_lo": nG, "nB": sy.nB, "nA": nA, "nE": nE, "nAS": nAS, "trS": trS,
+        "sE": sE, "sE_lo": sE, "sgrad": sgrad, "sgrad_lo": sgrad,
+        # traces of PSD forms, each plus a bound on its own rounding: computed with
+        # cancellation they may come out small or negative, and then would bound nothing
+        "tBPB": max(pBB, 0.0) + rP * sy.nB**2,
+        "tAPA": (max(trP - sy.trQ - kRK, 0.0) + n * eps * (abs(trP) + sy.trQ + nK * nRK)) / g,
+        "tASPAS": tASPAS + rP * nAS**2,  # tr(Sigma Acl' P Acl Sigma)
+        "tESE": tESE + n * eps * nS * nE**2,  # <E Sigma, E>
     }
     pt.__dict__["_conditioning_data"] = d
     return d
@@ -183,23 +272,39 @@ def scales(pt):
     return {"E": d["sE"], "grad": d["sgrad"], "hessian_gn": 2 * d["nS"] * d["nG"]}
 
 
-def _quantities(pt, W):
-    """The first-order absolute error bounds, with ``W`` the dict of sandwich factors."""
-    d, g = _data(pt), pt.lqr.gamma
-    eps = torch.finfo(pt.lqr.dtype).eps
+def _quantities(pt, W, d):
+    """The first-order absolute error bounds, with ``W`` the sandwich factors and ``d`` the data.
+
+    ``W = (a, f, aB, aA, aAS, fE, fBAS)`` (:func:`_free_factors`, :func:`_exact_factors`).
+    """
+    g = pt.lqr.gamma
+    eps = _finfo(pt.lqr.dtype)[0]
+    a, f, aB, aA, aAS, fE, fBAS = W
     dP, dS = eps * d["nP"], eps * d["nS"]  # backward errors of the two solves
-    dE = g * dP * W["aB"] * W["aA"] + eps * d["sE"]
-    dgrad = 2 * g * dP * W["aB"] * W["aAS"] + 2 * dS * W["fE"] * math.sqrt(W["f"]) + eps * d["sgrad"]
+    dE = g * dP * aB * aA + eps * d["sE"]
+    dgrad = 2 * g * dP * aB * aAS + 2 * dS * fE * math.sqrt(f) + eps * d["sgrad"]
     # Lambda V = -2 B' dP[V] Acl Sigma + (2/gamma) E dSigma[V], both linear in E: its
     # error from dE (the dominant, squared-condition term), per unit |V|, L and L'
-    dlam = 4 * dE * (2 * W["aB"] * W["aAS"] + 2 * W["fBAS"])
-    dG = g * dP * W["aB"] ** 2
-    dH_gn = 2 * dS * W["f"] * d["nG"] + 2 * d["nS"] * dG
-    return dE, dgrad, dlam, dH_gn, max(W["a"], W["f"])
+    dlam = 4 * dE * (2 * aB * aAS + 2 * fBAS)
+    dH_gn = 2 * dS * f * d["nG"] + 2 * d["nS"] * g * dP * aB**2
+    # 0 * inf (a factor that vanishes times one that is not bounded) is not bounded either
+    return tuple(math.inf if x != x else x for x in (dE, dgrad, dlam, dH_gn, max(a, f)))
 
 
-def _free_factors(pt):
-    """Sandwich factors without a solve.
+def _times(c, x):
+    """A bound ``c`` in ``[0, inf]`` times a computed PSD form ``x``: unbounded when ``c`` is, even for ``x = 0``."""
+    return math.inf if c == math.inf else c * max(x, 0.0)
+
+
+def _root(c1, x1, c2, x2):
+    """``min(c1 x1, c2 x2)^{1/2}``, the smaller of a sandwich's two branches (each as :func:`_times`)."""
+    a = math.inf if c1 == math.inf else c1 * (x1 if x1 > 0 else 0.0)
+    b = math.inf if c2 == math.inf else c2 * (x2 if x2 > 0 else 0.0)
+    return math.sqrt(a if a < b else b)
+
+
+def _free_factors(pt, d):
+    """Sandwich factors ``(a, f, aB, aA, aAS, fE, fBAS)`` without a solve, from the data ``d`` (:func:`_bounds` or :func:`_data`).
 
     Two free bounds, the smaller taken factor by factor: ``W_a <= P / lmin(Q + K'RK)``
     and ``W_f <= Sigma / lmin(Sigma_eff)`` (``T^{-1}`` is a positive map and
@@ -208,61 +313,40 @@ def _free_factors(pt):
     which also gives ``|T^{-1}(B B')| <= tr(B' W_a B)``). Infinite when both
     ``Q + K'RK`` and ``Sigma_eff`` are singular: then the solves decide.
     """
-    s, d = pt.lqr, _data(pt)
     inf = math.inf
-    q = _lambda_min(s, "Q")
-    if not q > 0:
-        K = d["K"]
-        q = float(np.linalg.eigvalsh(_np64(s.Q) + K.T @ _np64(s.R) @ K)[0])
-    sm = _lambda_min(s, "Sigma_eff")
+    sy = _system(pt.lqr)
+    q = sy.q
+    if not q > 0 and not d["cheap"]:  # tier 1 takes lmin(Q) = 0 as it is (an upper bound still)
+        K = _np64(pt.K)
+        q = _lmin(sy.Q + K.T @ sy.R @ K, sy.eps)
     ca = 1 / q if q > 0 else inf
-    cf = 1 / sm if sm > 0 else inf
+    cf = 1 / sy.sm if sy.sm > 0 else inf
+    nS, nB, nAS = d["nS"], d["nB"], d["nAS"]
     tW = d["trS"] * cf
-    nA, nE = d["nA"], d["nE"]
-
-    def root(x, y):
-        return math.sqrt(max(min(x, y), 0.0))
-
-    aB = root(ca * d["tBPB"] if d["tBPB"] > 0 else 0.0, tW * d["nB"] ** 2)
-    aAS = root(ca * d["tASPAS"] if d["tASPAS"] > 0 else 0.0, tW * d["nAS"] ** 2)
-    return {
-        "a": min(ca * d["nP"], tW), "f": min(cf * d["nS"], tW),
-        "aB": aB, "aA": root(ca * d["tAPA"] if d["tAPA"] > 0 else 0.0, tW * nA**2), "aAS": aAS,
-        "fE": root(cf * d["tESE"] if d["tESE"] > 0 else 0.0, tW * nE**2),
-        "fBAS": min(cf * d["nS"] * d["nB"] * d["nAS"], aB * aAS),
-    }
+    aB = _root(ca, d["tBPB"], tW, nB**2)
+    aAS = _root(ca, d["tASPAS"], tW, nAS**2)
+    return (
+        min(_times(ca, d["nP"]), tW), min(_times(cf, nS), tW),
+        aB, _root(ca, d["tAPA"], tW, d["nA"] ** 2), aAS,
+        _root(cf, d["tESE"], tW, d["nE"] ** 2),
+        min(_times(cf, nS * nB * nAS), aB * aAS),
+    )
 
 
 def _exact_factors(pt):
-    """Sandwich factors from four extra Stein solves with the powers (or Schur factors) already computed."""
+    """The factors of :func:`_free_factors`, from four extra Stein solves with the powers (or Schur factors) already computed."""
     s = pt.lqr
     B, Acl, E, S = (x.detach() for x in (s.B, pt.Acl, pt.E, pt.Sigma))
     AS = Acl @ S
     eye = torch.eye(s.n, dtype=s.dtype, device=s.device)
     Wf, WB, WX = _plain_solve(pt, torch.stack([eye, B @ B.mT, AS @ AS.mT]), adjoint=False)
     Wa = _plain_solve(pt, eye, adjoint=True)
-    return {
-        "a": _n2((Wa + Wa.mT) / 2), "f": _n2((Wf + Wf.mT) / 2),
-        "aB": _root_top(B.mT @ Wa @ B), "aA": _root_top(Acl.mT @ Wa @ Acl),
-        "aAS": _root_top(AS.mT @ Wa @ AS), "fE": _root_top(E @ Wf @ E.mT),
-        "fBAS": math.sqrt(_n2(WB) * _n2(WX)),
-    }
-
-
-def _relative(pt, q, lam_norm):
-    dE, dgrad, dlam, dH_gn, cond = q
-    d, g = _data(pt), pt.lqr.gamma
-    eps = torch.finfo(pt.lqr.dtype).eps
-    f = ESTIMATE_FACTOR
-    sH = 2 * d["nS"] * d["nG"] + g * lam_norm
-    tiny = torch.finfo(pt.lqr.dtype).tiny
-    return {
-        "cost": f * cond * eps,
-        "E": f * dE / max(d["sE"], tiny),
-        "grad": f * dgrad / max(d["sgrad"], tiny),
-        "hessian": f * (g * dlam + dH_gn + eps * cond * g * lam_norm) / max(sH, tiny),
-        "condition": cond,
-    }
+    return (
+        _n2((Wa + Wa.mT) / 2), _n2((Wf + Wf.mT) / 2),
+        _root_top(B.mT @ Wa @ B), _root_top(Acl.mT @ Wa @ Acl),
+        _root_top(AS.mT @ Wa @ AS), _root_top(E @ Wf @ E.mT),
+        math.sqrt(_n2(WB) * _n2(WX)),
+    )
 
 
 _FINFO = {}
@@ -277,28 +361,67 @@ def _finfo(dtype):
     return f
 
 
-def _free_relative(pt, what, lam_norm, dtype):
-    """``_relative(pt, _cached(pt, "free"), lam_norm)[what]``, computing only that entry."""
-    dE, dgrad, dlam, dH_gn, cond = _cached(pt, "free")
-    d, g = _data(pt), pt.lqr.gamma
-    eps, tiny = _finfo(dtype)
-    f = ESTIMATE_FACTOR
+def _relative_one(pt, what, tier, lam_norm):
+    """The estimated relative error of ``what`` at ``tier`` ("bounds", "free" or "exact").
+
+    Numerators take the data's upper bounds, the scales its lower bounds.
+    ``lam_norm=None`` (for the Hessian) gives the largest value over every
+    ``|Lambda|``: ``(a + b x) / (c + d x) <= max(a / c, b / d)``.
+    """
+    d = _bounds(pt) if tier == "bounds" else _data(pt)
+    if what != "E" and not d["has_S"]:
+        return math.inf
+    return _relative(pt, what, d, _cached(pt, tier, d), lam_norm)
+
+
+def _relative(pt, what, d, q, lam_norm):
+    dE, dgrad, dlam, dH_gn, cond = q
+    g, f = pt.lqr.gamma, ESTIMATE_FACTOR
+    eps, tiny = _finfo(pt.lqr.dtype)
+    if what == "cost":
+        return f * cond * eps
     if what == "E":
-        return f * dE / max(d["sE"], tiny)
+        return f * dE / max(d["sE_lo"], tiny)
     if what == "grad":
-        return f * dgrad / max(d["sgrad"], tiny)
-    sH = 2 * d["nS"] * d["nG"] + g * lam_norm
-    return f * (g * dlam + dH_gn + eps * cond * g * lam_norm) / max(sH, tiny)
+        return f * dgrad / max(d["sgrad_lo"], tiny)
+    sH = max(2 * d["nS"] * d["nG_lo"], tiny)
+    if lam_norm is None:
+        return f * max((g * dlam + dH_gn) / sH, eps * cond)
+    lam_term = eps * cond * g * lam_norm if lam_norm else 0.0
+    return f * (g * dlam + dH_gn + lam_term) / (sH + g * lam_norm)
 
 
-def _cached(pt, kind):
-    key = "_conditioning_" + kind
-    if key not in pt.__dict__:
-        _data(pt)  # computing E first runs its own check, which may fill this cache (then once is enough)
-    if key not in pt.__dict__:
-        W = _exact_factors(pt) if kind == "exact" else _free_factors(pt)
-        pt.__dict__[key] = _quantities(pt, W)
-    return pt.__dict__[key]
+def _relatives(pt, d, q):
+    """:func:`_relative` of E and, with Sigma in ``d``, of the gradient and the Hessian (any Lambda), at once."""
+    dE, dgrad, dlam, dH_gn, cond = q
+    g, f = pt.lqr.gamma, ESTIMATE_FACTOR
+    eps, tiny = _finfo(pt.lqr.dtype)
+    t = {"E": f * dE / max(d["sE_lo"], tiny)}
+    if d["has_S"]:
+        t["grad"] = f * dgrad / max(d["sgrad_lo"], tiny)
+        t["hessian"] = f * max((g * dlam + dH_gn) / max(2 * d["nS"] * d["nG_lo"], tiny), eps * cond)
+    return t
+
+
+def _tier1(pt):
+    """Tier 1's estimates at ``pt`` for E and, once Sigma is there, the gradient and the Hessian (any Lambda)."""
+    pt.E  # noqa: B018 - computing E runs its own check, which fills the cache
+    pd = pt.__dict__
+    t = pd.get("_conditioning_tier1")
+    if t is None or ("grad" not in t and "Sigma" in pd):
+        d = _bounds(pt)
+        t = _relatives(pt, d, _quantities(pt, _free_factors(pt, d), d))
+        pd["_conditioning_tier1"] = t
+    return t
+
+
+def _cached(pt, tier, d):
+    key = "_conditioning_q_" + tier
+    q = pt.__dict__.get(key)
+    if q is None or q[0] is not d:
+        W = _exact_factors(pt) if tier == "exact" else _free_factors(pt, d)
+        q = pt.__dict__[key] = (d, _quantities(pt, W, d))
+    return q[1]
 
 
 def estimates(pt, exact=True, lam_norm=None):
@@ -323,7 +446,11 @@ def estimates(pt, exact=True, lam_norm=None):
         ``hessian`` (also the Hessian-vector products and the Newton
         direction), each relative to :func:`scales`; and ``condition``.
     """
-    return _relative(pt, _cached(pt, "exact" if exact else "free"), 0.0 if lam_norm is None else lam_norm)
+    tier = "exact" if exact else "free"
+    lam = 0.0 if lam_norm is None else lam_norm
+    out = {w: _relative_one(pt, w, tier, lam) for w in ("cost", "E", "grad", "hessian")}
+    out["condition"] = _cached(pt, tier, _data(pt))[4]
+    return out
 
 
 _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "gradient",
@@ -333,8 +460,14 @@ _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "grad
 def check(pt, what, lam_norm=None):
     """Warn once per point if ``estimates(pt)[what]`` exceeds the bound (:class:`lqrlib.IllConditionedWarning`).
 
-    The free sandwich decides first (three ``n^3`` products, no solve); only
-    if it cannot rule a warning out are the four extra solves made (cached on ``pt``).
+    Three tiers, each an upper bound of the next, and the first that rules
+    a warning out decides: :func:`_bounds` (four norms, no product),
+    :func:`_data` (two ``n^3`` products, no solve) and the four extra
+    solves (cached on ``pt``), the first two with the free sandwich
+    (:func:`_free_factors`). ``lam_norm`` (``|Lambda|_F``, for
+    ``what="hessian"``) may be a function that returns it (or None when it
+    cannot be known yet: the check is then left for a later call); it is
+    called only when the bound for every ``|Lambda|`` cannot decide.
     """
     if not ENABLED:
         return
@@ -345,12 +478,22 @@ def check(pt, what, lam_norm=None):
     if what in done or "_warned" in pd:
         return
     done.add(what)
-    dtype = pt.lqr.A.dtype
-    bound = WARN_RTOL.get(dtype, 1e-2)
-    lam = 0.0 if lam_norm is None else lam_norm
-    if _free_relative(pt, what, lam, dtype) <= bound:
+    bound = WARN_RTOL.get(pt.lqr.A.dtype, 1e-2)
+    # tier 1, unless tier 2's data is already there
+    if "_conditioning_data" not in pd and _tier1(pt).get(what, math.inf) <= bound:
         return
-    est = _relative(pt, _cached(pt, "exact"), lam)
+    if what == "hessian" and _relative_one(pt, what, "free", None) <= bound:  # for any |Lambda|
+        return
+    if callable(lam_norm):
+        lam = lam_norm()
+        if lam is None:  # it cannot be known here (zero directions): left for a later call
+            done.discard(what)
+            return
+    else:
+        lam = 0.0 if lam_norm is None else lam_norm
+    if _relative_one(pt, what, "free", lam) <= bound:
+        return
+    est = estimates(pt, exact=True, lam_norm=lam)
     if est[what] > bound:
         pt.__dict__["_warned"] = True  # one warning per point, naming every quantity over the bound
         over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in _NAMES if est[k] > bound)
@@ -369,17 +512,18 @@ def check_hvp(pt, V, HV):
 
     The scale of the Hessian's error is taken from the products themselves:
     ``gamma |Lambda V| / |V|`` (Frobenius over the batch) stands for ``gamma |Lambda|``.
+    Zero directions say nothing about it: they are not checked.
     """
     if not ENABLED or "hessian" in pt.__dict__.get("_checked", ()) or "_warned" in pt.__dict__:
         return
-    # on the host: a few small products, whose torch dispatch would dominate for small n
-    V, HV, G, S = _np64(V), _np64(HV), _np64(pt.G), _np64(pt.Sigma)
-    nV = math.sqrt(float(np.vdot(V, V)))
-    if nV == 0:
-        return
-    lam_v = HV - 2 * (G @ V @ S)
-    lam = math.sqrt(float(np.vdot(lam_v, lam_v))) / (pt.lqr.gamma * nV)
-    check(pt, "hessian", lam)
+
+    def lam_norm():
+        G, S = pt.G, pt.Sigma
+        with torch.no_grad():
+            nV, nL = torch.stack((_vn(V), _vn(HV - 2 * (G @ V @ S)))).tolist()
+        return None if nV == 0 else nL / (pt.lqr.gamma * nV)
+
+    check(pt, "hessian", lam_norm)
 
 
 def row_scaling(lqr):
@@ -389,48 +533,75 @@ def row_scaling(lqr):
     return np.where(r > 0, np.exp2(np.round(np.log2(np.where(r > 0, r, 1.0)))), 1.0)
 
 
-def kronecker_solve(T, rhs, what="the Kronecker solve"):
+_VEC_EYE = {}
+
+
+def _vec_eye(n, dtype, device):
+    """``vec(I_n)`` as a column, cached (I is symmetric, so the stacking order does not matter)."""
+    key = (n, dtype, device)
+    e = _VEC_EYE.get(key)
+    if e is None:
+        e = _VEC_EYE[key] = torch.eye(n, dtype=dtype, device=device).reshape(n * n, 1)
+    return e
+
+
+def kronecker_solve(T, rhs, what="the Kronecker solve", rhs_min=0.0):
     """``T^{-1} rhs`` by LU, with the condition estimate ``|T^{-1}(I)|`` from the same factors.
 
     ``T = I - gamma (M kron M)``; ``T^{-1}`` is a positive map, so its norm on
-    symmetric matrices is ``|T^{-1}(I)|_2`` (exactly), one extra solve of
-    order ``n^2`` with the LU already computed (its Frobenius norm, an upper
-    bound, decides first; the eigenvalue problem only when it cannot rule a
-    warning out). Warns
-    (:class:`lqrlib.IllConditionedWarning`) when
+    symmetric matrices is ``|T^{-1}(I)|_2`` (exactly): one more solve, of
+    ``vec(I)``, with the same factors (its Frobenius norm, an upper bound,
+    decides first; the eigenvalue problem only when it cannot rule a
+    warning out). Warns (:class:`lqrlib.IllConditionedWarning`) when
     ``ERROR_FACTOR * cond * eps`` exceeds :func:`lqrlib.linalg.warn_rtol`, as
     :class:`lqrlib.linalg.SteinSolver` does.
+
+    ``rhs_min``, a lower bound on the smallest eigenvalue of the symmetric
+    matrix whose ``vec`` is ``rhs`` (0 if unknown), may spare that solve:
+    ``C >= rhs_min I`` gives ``T^{-1}(I) <= T^{-1}(C) / rhs_min``, so the
+    solution's own norm over ``rhs_min`` bounds the condition.
     """
     LU, piv = torch.linalg.lu_factor(T)
-    X = torch.linalg.lu_solve(LU, piv, rhs if rhs.dim() == 2 else rhs.unsqueeze(-1))
+    cols = rhs if rhs.dim() == 2 else rhs.unsqueeze(-1)
+    X = torch.linalg.lu_solve(LU, piv, cols)
     X = X if rhs.dim() == 2 else X.squeeze(-1)
-    if ENABLED:
-        nn = T.shape[0]
-        n = math.isqrt(nn)
-        eps = torch.finfo(T.dtype).eps
-        bound = warn_rtol(T.dtype)
-        with torch.no_grad():
-            # vec(I) as a column (I is symmetric, so the stacking order does not matter)
-            w = torch.linalg.lu_solve(LU.detach(), piv, torch.eye(n, dtype=T.dtype, device=T.device).reshape(nn, 1))
-            # |W|_F >= |(W + W')/2|_F >= lmax((W + W')/2), and finite only if every entry is:
-            # when it already rules the warning out, the eigenvalue problem is not needed
-            if ERROR_FACTOR * float(torch.linalg.vector_norm(w)) * eps <= bound:
-                return X
-            W = unvec(w.squeeze(-1), n, n)
-        Wn = _np64(W)
-        cond = float(np.linalg.eigvalsh((Wn + Wn.T) / 2)[-1]) if np.all(np.isfinite(Wn)) else math.inf
-        if not math.isfinite(cond):
-            cond = math.inf
-        est = ERROR_FACTOR * cond * eps
-        if est > bound:
-            warnings.warn(
-                f"ill-conditioned problem: {what} (an LU of order n^2) has condition at least {cond:.3g} "
-                f"(|T^(-1)(I)|, from its LU factors), so results may carry a relative error up to about "
-                f"{est:.2g} in {T.dtype} (bound {bound:g})",
-                IllConditionedWarning,
-                stacklevel=_user_stacklevel(),
-            )
+    if not ENABLED:
+        return X
+    eps = _finfo(T.dtype)[0]
+    bound = warn_rtol(T.dtype)
+    if rhs_min > 0 and ERROR_FACTOR * _norm(X) / rhs_min * eps <= bound:
+        return X
+    n = math.isqrt(T.shape[0])
+    with torch.no_grad():
+        w = torch.linalg.lu_solve(LU.detach(), piv, _vec_eye(n, T.dtype, T.device)).squeeze(-1)
+    # |W|_F >= |(W + W')/2|_F >= lmax((W + W')/2), and finite only if every entry is:
+    # when it already rules the warning out, the eigenvalue problem is not needed
+    if ERROR_FACTOR * _norm(w) * eps <= bound:
+        return X
+    Wn = _np64(unvec(w, n, n))
+    cond = float(np.linalg.eigvalsh((Wn + Wn.T) / 2)[-1]) if np.all(np.isfinite(Wn)) else math.inf
+    if not math.isfinite(cond):
+        cond = math.inf
+    est = ERROR_FACTOR * cond * eps
+    if est > bound:
+        warnings.warn(
+            f"ill-conditioned problem: {what} (an LU of order n^2) has condition at least {cond:.3g} "
+            f"(|T^(-1)(I)|, from its LU factors), so results may carry a relative error up to about "
+            f"{est:.2g} in {T.dtype} (bound {bound:g})",
+            IllConditionedWarning,
+            stacklevel=_user_stacklevel(),
+        )
     return X
+
+
+def weight_floors(lqr):
+    """``(lmin(Q), lmin(Sigma_eff))`` of ``lqr``, 0 where zero up to rounding (cached on the system).
+
+    Lower bounds on the smallest eigenvalues of the right-hand sides of Eqs 8
+    and 18 (``Q + K'RK >= Q``), for :func:`kronecker_solve`'s ``rhs_min``.
+    """
+    sy = _system(lqr)
+    return sy.q, sy.sm
 
 
 def gain_forward_error(lqr, K, P):
@@ -492,40 +663,41 @@ def _gain_error(lqr, A, B, K, P, samples=3):
     return ESTIMATE_FACTOR * err / size
 
 
-def _gain_error_free(lqr, K, P):
-    """An upper bound of :func:`_gain_error` without a solve: ``W_a <= P / lmin(Q + K'RK)``.
+def _gain_error_free(lqr, K, P, q=None):
+    """An upper bound of :func:`_gain_error` without a solve.
 
-    With the residual sandwiched by ``eps max_i P_ii``, ``|B' dP Acl| <=
-    eps max_i P_ii tr(B'PB)^{1/2} tr(Acl'P Acl)^{1/2} / lmin``. Infinite if
-    ``Q + K'RK`` is singular.
+    With the residual sandwiched by ``eps max_i P_ii`` and ``W_a <= P / q``
+    for any ``q <= lmin(Q + K'RK)``, ``|B' dP Acl| <= eps max_i P_ii
+    tr(B'PB)^{1/2} tr(Acl'P Acl)^{1/2} / q``, and ``G >= R`` bounds
+    ``|G^{-1}|``. At a Riccati gain Eq 8 holds, so ``tr(Acl'P Acl) <= (tr P -
+    tr Q) / gamma`` (plus ``eps^(1/2) tr P``, more than the residual that
+    :func:`lqrlib.riccati.optimal_gain` accepts), and ``K = G^{-1}
+    gamma B'PA`` is the size of the terms. ``q`` defaults to
+    ``lmin(Q + K'RK)`` (0 where zero up to rounding); infinite if it is 0.
     """
-    g = lqr.gamma
+    g, sy = lqr.gamma, _system(lqr)
     eps, tiny = _finfo(lqr.dtype)
-    # on the host: a few small products and two m x m / n x n eigenvalue problems
-    A, B, Q, R, K, P = (_np64(x) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, K, P))
-    q = float(np.linalg.eigvalsh(Q + K.T @ R @ K)[0])
-    if not q > 0:
+    K, P = _plain(K), _plain(P)
+    # in torch, where the polishing steps have just been: one pass, one transfer
+    lam = torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)
+    lo, hi, trP, dmax, tBPB, nK = torch.stack((
+        lam[0], lam[-1], P.trace(), P.diagonal().abs().max(), _dot(lqr.B, P @ lqr.B), _vn(K))).tolist()
+    if q is None:
+        q = lo if lo > lqr.n * eps * max(abs(hi), abs(lo)) else 0.0
+    if not (q > 0 and sy.rmin > 0):
         return math.inf
-    Acl = A - B @ K
-    PB, PA = P @ B, P @ Acl
-    G = R + g * (B.T @ PB)
-    gmin = float(np.linalg.eigvalsh(G)[0])
-    if not gmin > 0:
-        return math.inf
-    bound = float(np.abs(np.diagonal(P)).max()) / q * math.sqrt(
-        max(float(np.vdot(B, PB)), 0.0) * max(float(np.vdot(Acl, PA)), 0.0))
-    dK = g * eps * bound / gmin
-    X = np.linalg.solve(G, g * (B.T @ P @ A))
-    size = max(math.sqrt(float(np.vdot(K, K))), math.sqrt(float(np.vdot(X, X))), tiny)
-    return ESTIMATE_FACTOR * dK / size
+    tAPA = max(trP - sy.trQ + math.sqrt(eps) * abs(trP), 0.0) / g
+    bound = dmax / q * math.sqrt(max(tBPB, 0.0) * tAPA)
+    return ESTIMATE_FACTOR * g * eps * bound / sy.rmin / max(nK, tiny)
 
 
-def check_gain(lqr, K, P, how="optimal_gain"):
+def check_optimal_gain(lqr, K, P, how="optimal_gain"):
     """Warn (:class:`lqrlib.IllConditionedWarning`) if :func:`gain_forward_error` exceeds the bound."""
     if not ENABLED:
         return
     bound = warn_rtol(lqr.dtype)
-    if _gain_error_free(lqr, K.detach(), P.detach()) <= bound:
+    # lmin(Q + K'RK), not lmin(Q): a nearly singular Q (the pendulum's) is seen through K
+    if _gain_error_free(lqr, K, P) <= bound:
         return
     est = gain_forward_error(lqr, K, P)
     if est > bound:

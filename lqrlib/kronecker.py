@@ -48,18 +48,26 @@ def _stein_operator(M, gamma):
     return eye - gamma * kron(M, M)
 
 
-def value_matrix(Acl, Q, R, K, gamma):
-    """Eq 8: ``vec P = (I - gamma Acl' kron Acl')^{-1} vec(Q + K'RK)``."""
+def value_matrix(Acl, Q, R, K, gamma, rhs_min=0.0):
+    """Eq 8: ``vec P = (I - gamma Acl' kron Acl')^{-1} vec(Q + K'RK)``.
+
+    ``rhs_min``: a lower bound on ``lmin(Q + K'RK)`` if known (``lmin(Q)``
+    will do), which may spare the condition check its extra solve
+    (:func:`lqrlib.conditioning.kronecker_solve`).
+    """
     n = Acl.shape[0]
     T = _stein_operator(Acl.mT, gamma)
-    return unvec(conditioning.kronecker_solve(T, vec(Q + K.mT @ R @ K), "Eq 8's solve"), n, n)
+    return unvec(conditioning.kronecker_solve(T, vec(Q + K.mT @ R @ K), "Eq 8's solve", rhs_min), n, n)
 
 
-def state_covariance(Acl, Sigma_eff, gamma):
-    """Eq 18: ``vec Sigma = (I - gamma Acl kron Acl)^{-1} vec(Sigma0 + gamma/(1-gamma) Sigma_w)``."""
+def state_covariance(Acl, Sigma_eff, gamma, rhs_min=0.0):
+    """Eq 18: ``vec Sigma = (I - gamma Acl kron Acl)^{-1} vec(Sigma0 + gamma/(1-gamma) Sigma_w)``.
+
+    ``rhs_min``: a lower bound on ``lmin(Sigma_eff)`` if known (see :func:`value_matrix`).
+    """
     n = Acl.shape[0]
     T = _stein_operator(Acl, gamma)
-    return unvec(conditioning.kronecker_solve(T, vec(Sigma_eff), "Eq 18's solve"), n, n)
+    return unvec(conditioning.kronecker_solve(T, vec(Sigma_eff), "Eq 18's solve", rhs_min), n, n)
 
 
 def gauss_newton(Sigma, R, B, P, gamma):

@@ -345,8 +345,9 @@ class PolicyPoint:
     @cached_property
     def grad(self):
         """Gradient, Eq 16, as vec."""
+        S = self.Sigma  # before E, so that E's estimate can use Sigma's bounds as well
         conditioning.check(self, "grad")  # issue 16 hook: the derivative estimate
-        return structured.gradient(self.E, self.Sigma)
+        return structured.gradient(self.E, S)
 
     @cached_property
     def gauss_newton(self):
@@ -362,7 +363,7 @@ class PolicyPoint:
     def hessian(self):
         """Exact Hessian ``H + gamma Lambda``, symmetrized against rounding."""
         H = self.gauss_newton + self.lqr.gamma * self.transition_term
-        conditioning.check(self, "hessian", float(torch.linalg.vector_norm(self.transition_term.detach())))
+        conditioning.check(self, "hessian", lambda: float(torch.linalg.vector_norm(self.transition_term.detach())))
         return (H + H.mT) / 2
 
     def hvp(self, V):

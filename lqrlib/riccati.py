@@ -462,5 +462,5 @@ def optimal_gain(lqr, solver="riccati", return_value_matrix=False, **kwargs):
     else:
         raise LQRInputError(f"solver must be 'riccati' or 'value_iteration', got {solver!r}")
     K = riccati_gain(lqr, P)
-    conditioning.check_gain(lqr, K, P)  # issue 16 hook: K*'s forward error, which the residual cannot judge
+    conditioning.check_optimal_gain(lqr, K, P)  # issue 16 hook: K*'s forward error, which the residual cannot judge
     return (K, P) if return_value_matrix else K

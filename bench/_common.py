@@ -76,6 +76,7 @@ def machine_info():
         f"load average    {load} (1/5/15 min, at start)",
         f"python / torch  {platform.python_version()} / {torch.__version__}",
         f"torch threads   {torch.get_num_threads()} intra-op, {torch.get_num_interop_threads()} inter-op",
+        f"BLAS threads    OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}",
     ]
 
 

@@ -13,8 +13,10 @@ on / off of the medians is printed. The tasks:
   kstar   optimal_gain (scipy DARE, Hewer polishing; the K* estimate is added)
   kron    cost, gradient and Hessian with backend="kronecker" (small n only)
 
-on the bench family (bench/_common.FAMILY_DOC) at its evaluation gain, and on
-the two buildings. Target: ratios within 1.10 on the ordinary path.
+on the bench family (bench/_common.FAMILY_DOC) at its evaluation gain, on
+the two buildings at K* and on the pendulum at K* and at 1.5 K*. Target:
+ratios within 1.10 on the ordinary path (the structured backend: point,
+hvp, kstar); the literal path (kron) is reported beside it.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ import os
 import statistics
 import sys
 import time
+
+# numpy's and scipy's BLAS pinned to one thread, like torch's below: with two on the
+# shared 2-core machine, scipy's DARE at n = 64 took 35 to 140 ms from call to call
+# (28 ms, steady, with one), which drowns a ratio of a few per cent
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _ROOT = os.path.dirname(_HERE)
@@ -37,12 +45,19 @@ from _common import evaluation_gain, machine_info, table, well_posed  # noqa: E4
 from lqrlib import PolicyPoint, conditioning, systems  # noqa: E402
 
 
-def paired(fn, repeats):
-    """Medians of ``fn()`` with the estimates on and off, interleaved call by call."""
+def paired(fn, repeats, budget):
+    """Medians of ``fn()`` with the estimates on and off, interleaved call by call.
+
+    At least ``repeats`` pairs, more for fast tasks (up to about ``budget``
+    seconds of calls, at most 1000 pairs): a 1 ms task needs hundreds of
+    pairs before its median ratio is steady to a few per cent on a loaded machine.
+    """
     on, off = [], []
     for flag in (True, False):  # warm-up of both
         conditioning.ENABLED = flag
+        t0 = time.perf_counter()
         fn()
+    repeats = max(repeats, min(1000, int(budget / (2 * max(time.perf_counter() - t0, 1e-6)))))
     for _ in range(repeats):
         for flag, acc in ((True, on), (False, off)):
             conditioning.ENABLED = flag
@@ -86,7 +101,7 @@ def main():
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    reps = 5 if args.quick else 21
+    reps, budget = (5, 0.1) if args.quick else (15, 1.0)
     print("\n".join(machine_info()))
     cases = []
     for n, m in ([(8, 2), (32, 2)] if args.quick else [(8, 2), (16, 2), (32, 3), (64, 3)]):
@@ -97,19 +112,23 @@ def main():
         lqr = make()
         Ks = lqr.optimal_gain()
         cases.append((f"{name} at K*", lqr, Ks, False))
-    rows, ratios = [], []
+    pend = systems.pendulum()
+    Ks = pend.optimal_gain()
+    cases += [("pendulum at K*", pend, Ks, True), ("pendulum at 1.5 K*", pend, 1.5 * Ks, False)]
+    rows, ratios = [], {"ordinary": [], "literal": []}
     for label, lqr, K, kron in cases:
         for task, fn in tasks(lqr, K, kron).items():
             if args.quick and task == "kstar" and lqr.n > 32:
                 continue
-            on, off = paired(fn, reps if lqr.n <= 32 else max(5, reps // 3))
-            ratios.append(on / off)
+            on, off = paired(fn, reps, budget)
+            ratios["literal" if task == "kron" else "ordinary"].append(on / off)
             rows.append([label, task, fmt(off), fmt(on), f"{on / off:.3f}"])
     print()
     print(table(["problem", "task", "off (before)", "on (issue 16)", "ratio"], rows))
     print()
-    print(f"median ratio {statistics.median(ratios):.3f}, largest {max(ratios):.3f} "
-          f"({'PASS' if max(ratios) <= 1.10 else 'ABOVE'} the 1.10 target)")
+    for path, r in ratios.items():
+        verdict = f" ({'PASS' if max(r) <= 1.10 else 'ABOVE'} the 1.10 target)" if path == "ordinary" else ""
+        print(f"{path} path: median ratio {statistics.median(r):.3f}, largest {max(r):.3f}{verdict}")
 
 
 if __name__ == "__main__":

@@ -110,3 +110,13 @@ def test_optimal_gain_free_bound_is_above_its_estimate(make):
         free = conditioning._gain_error_free(lqr, K, P, q)
         assert free >= ROUNDING * est, (q, free, est)
 
+
+
+def test_weight_floors_are_the_smallest_eigenvalues_or_zero_at_rounding_level():
+    lqr = make_lqr(5, 2, 7)
+    q, sm = conditioning.weight_floors(lqr)
+    assert q == pytest.approx(float(np.linalg.eigvalsh(lqr.Q.numpy())[0]), rel=1e-12)
+    assert sm == pytest.approx(float(np.linalg.eigvalsh(lqr.Sigma_eff.numpy())[0]), rel=1e-12)
+    singular, _ = slow_mode_system(1e-4, singular_sigma=True)  # Q = Sigma0 = Sigma_w = O diag(0, 1, 1) O'
+    # rounding leaves a tiny eigenvalue of either sign, which is no bound
+    assert conditioning.weight_floors(singular) == (0.0, 0.0)

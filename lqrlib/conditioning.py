@@ -93,12 +93,6 @@ def _plain_solve(pt, C, adjoint):
         return stein._factors.solve(C, adjoint)
 
 
-def _np64(t):
-    if t.is_cpu and t.dtype is torch.float64:
-        return (t.detach() if t.requires_grad else t).numpy()  # no copy
-    return t.detach().cpu().double().numpy()
-
-
 _vn = torch.linalg.vector_norm
 
 
@@ -107,23 +101,35 @@ def _plain(X):
     return X.detach() if X.requires_grad else X
 
 
+def _np64(t):
+    if t.is_cpu and t.dtype is torch.float64:
+        return _plain(t).numpy()  # no copy
+    return t.detach().cpu().double().numpy()
+
+
 def _norm(X):
     """``|X|_F`` as a float."""
     return _vn(_plain(X)).item()
 
 
-def _lmin(X, eps):
-    """Smallest eigenvalue of a symmetric PSD ``X``, or 0 where it is zero up to rounding (``n eps |X|_2``).
+def _floor(lo, hi, n, eps):
+    """The smallest eigenvalue ``lo`` of an ``n x n`` PSD matrix, or 0 where it is zero up to rounding.
 
-    A rounding-level eigenvalue is no bound: ``1 / lmin`` would then be a
-    number without meaning, and the bounds that divide by it would not hold.
+    ``hi`` is the largest; rounding is ``n eps max(|lo|, |hi|)``. A
+    rounding-level eigenvalue is no bound: ``1 / lo`` would then be a number
+    without meaning, and the bounds that divide by it would not hold.
     """
+    return lo if lo > n * eps * max(abs(hi), abs(lo)) else 0.0
+
+
+def _lmin(X, eps):
+    """:func:`_floor` of a symmetric PSD numpy matrix ``X``."""
     lam = np.linalg.eigvalsh(X)
-    return float(lam[0]) if lam[0] > X.shape[0] * eps * max(abs(lam[-1]), abs(lam[0])) else 0.0
+    return _floor(float(lam[0]), float(lam[-1]), X.shape[0], eps)
 
 
 class _System:
-    """The system's matrices on the host and the constants the estimates use, computed once.
+    """The system's weights on the host and the constants the estimates use, computed once.
 
     ``q``, ``sm``, ``rmin`` are the smallest eigenvalues of Q, ``Sigma_eff``
     and R (0 where zero up to rounding); ``rtop = |R|_2``; ``nRF = |R|_F``; ``nA = |A|_F``; ``nB = |B|_F``;
@@ -132,18 +138,17 @@ class _System:
 
     def __init__(self, lqr):
         self.key = (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma)
-        self.A, self.B, self.Q, self.R = (_np64(x) for x in (lqr.A, lqr.B, lqr.Q, lqr.R))
-        self.eps = torch.finfo(lqr.dtype).eps
+        A, B = _np64(lqr.A), _np64(lqr.B)
+        self.Q, self.R = _np64(lqr.Q), _np64(lqr.R)
+        self.eps = _finfo(lqr.dtype)[0]
         r = np.linalg.eigvalsh(self.R)
         self.q = _lmin(self.Q, self.eps)
         self.sm = _lmin(_np64(lqr.Sigma_eff), self.eps)
         self.rmin, self.rtop = float(r[0]), float(r[-1])
         self.nRF = float(np.linalg.norm(self.R))
-        self.nB = math.sqrt(float(np.vdot(self.B, self.B)))
-        self.nA = math.sqrt(float(np.vdot(self.A, self.A)))
+        self.nB, self.nA = float(np.linalg.norm(B)), float(np.linalg.norm(A))
         self.trQ, self.trR = float(np.trace(self.Q)), float(np.trace(self.R))
         with torch.no_grad():
-            self.eye = torch.eye(lqr.n, dtype=lqr.dtype, device=lqr.device)
             self.BBt = lqr.B @ lqr.B.mT
 
 
@@ -183,10 +188,7 @@ def _bounds(pt):
     n = s.n
     # one reduction each (measured: within the point's torch work, fewer and smaller
     # calls than stacking, a Gram matrix or a copy to numpy)
-    P, E, K = pt.P, pt.E, pt.K
-    if P.requires_grad or E.requires_grad or K.requires_grad:
-        P, E, K = P.detach(), E.detach(), K.detach()
-    nP, nE, nK = _vn(P).item(), _vn(E).item(), _vn(K).item()
+    nP, nE, nK = _norm(pt.P), _norm(pt.E), _norm(pt.K)
     eps, rn = _finfo(s.dtype)[0], math.sqrt(n)
     trP = rn * nP
     tBPB = nP * sy.nB**2
@@ -298,9 +300,7 @@ def _times(c, x):
 
 def _root(c1, x1, c2, x2):
     """``min(c1 x1, c2 x2)^{1/2}``, the smaller of a sandwich's two branches (each as :func:`_times`)."""
-    a = math.inf if c1 == math.inf else c1 * (x1 if x1 > 0 else 0.0)
-    b = math.inf if c2 == math.inf else c2 * (x2 if x2 > 0 else 0.0)
-    return math.sqrt(a if a < b else b)
+    return math.sqrt(min(_times(c1, x1), _times(c2, x2)))
 
 
 def _free_factors(pt, d):
@@ -392,15 +392,8 @@ def _relative(pt, what, d, q, lam_norm):
 
 
 def _relatives(pt, d, q):
-    """:func:`_relative` of E and, with Sigma in ``d``, of the gradient and the Hessian (any Lambda), at once."""
-    dE, dgrad, dlam, dH_gn, cond = q
-    g, f = pt.lqr.gamma, ESTIMATE_FACTOR
-    eps, tiny = _finfo(pt.lqr.dtype)
-    t = {"E": f * dE / max(d["sE_lo"], tiny)}
-    if d["has_S"]:
-        t["grad"] = f * dgrad / max(d["sgrad_lo"], tiny)
-        t["hessian"] = f * max((g * dlam + dH_gn) / max(2 * d["nS"] * d["nG_lo"], tiny), eps * cond)
-    return t
+    """:func:`_relative` of E and, with Sigma in ``d``, of the gradient and the Hessian (any Lambda)."""
+    return {w: _relative(pt, w, d, q, None) for w in (("E", "grad", "hessian") if d["has_S"] else ("E",))}
 
 
 def _tier1(pt):
@@ -679,11 +672,14 @@ def _gain_error_free(lqr, K, P, q=None):
     eps, tiny = _finfo(lqr.dtype)
     K, P = _plain(K), _plain(P)
     # in torch, where the polishing steps have just been: one pass, one transfer
-    lam = torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)
-    lo, hi, trP, dmax, tBPB, nK = torch.stack((
-        lam[0], lam[-1], P.trace(), P.diagonal().abs().max(), _dot(lqr.B, P @ lqr.B), _vn(K))).tolist()
+    terms = [P.trace(), P.diagonal().abs().max(), _dot(lqr.B, P @ lqr.B), _vn(K)]
     if q is None:
-        q = lo if lo > lqr.n * eps * max(abs(hi), abs(lo)) else 0.0
+        lam = torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)
+        terms += [lam[0], lam[-1]]
+    v = torch.stack(terms).tolist()
+    trP, dmax, tBPB, nK = v[:4]
+    if q is None:
+        q = _floor(v[4], v[5], lqr.n, eps)
     if not (q > 0 and sy.rmin > 0):
         return math.inf
     tAPA = max(trP - sy.trQ + math.sqrt(eps) * abs(trP), 0.0) / g

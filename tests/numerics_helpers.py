@@ -17,9 +17,18 @@ import mpmath
 import numpy as np
 import torch
 
-from lqrlib import IllConditionedWarning, LQR
+from lqrlib import LQR, IllConditionedWarning, systems
 
 I2 = np.eye(2)
+
+#: The ordinary problems that must stay accurate and silent (issue 16), by name.
+ORDINARY = {
+    "pendulum": systems.pendulum,
+    "random3": lambda: systems.random_system(3, 2, 1),
+    "random8": lambda: systems.random_system(8, 3, 11),
+    "shear": systems.shear_building,
+    "slicot": systems.slicot_building,
+}
 
 
 def rel(x, ref):

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import no_warning, recorded, slow_mode_system
+from numerics_helpers import ORDINARY, no_warning, recorded, slow_mode_system
 
 from lqrlib import IllConditionedWarning, accuracy, conditioning, systems
 from lqrlib.linalg import warn_rtol
@@ -101,7 +101,7 @@ class TestVanishingQuantities:
 
     @pytest.mark.parametrize("name", ["pendulum", "random3"])
     def test_gradient_at_optimum_within_the_contract(self, name):
-        lqr = {"pendulum": systems.pendulum, "random3": lambda: systems.random_system(3, 2, 1)}[name]()
+        lqr = ORDINARY[name]()
         with no_warning():
             K = lqr.optimal_gain()
             errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=60))

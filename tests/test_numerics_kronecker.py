@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import no_warning, recorded, rel
+from numerics_helpers import ORDINARY, no_warning, recorded, rel
 
 from lqrlib import IllConditionedWarning, accuracy, conditioning, systems
 from lqrlib.linalg import kron, vec, warn_rtol
@@ -73,11 +73,7 @@ def test_lu_condition_is_the_inverse_operator_norm():
 
 @pytest.mark.parametrize("name", ["pendulum", "random3", "random8"])
 def test_ordinary_problems_silent_on_the_literal_path(name):
-    lqr = {
-        "pendulum": systems.pendulum,
-        "random3": lambda: systems.random_system(3, 2, 1),
-        "random8": lambda: systems.random_system(8, 3, 11),
-    }[name]()
+    lqr = ORDINARY[name]()
     with no_warning():
         K = lqr.optimal_gain()
         for G in (K, K + 0.01):

@@ -13,7 +13,7 @@ import warnings
 
 import numpy as np
 import pytest
-from numerics_helpers import I2, mp_optimal_gain, mp_scalar_gain, no_warning
+from numerics_helpers import I2, ORDINARY, mp_optimal_gain, mp_scalar_gain, no_warning
 
 from lqrlib import (
     LQR,
@@ -158,15 +158,9 @@ class TestGainForwardError:
         err = abs(float(K) - mp_scalar_gain(lqr)) / abs(mp_scalar_gain(lqr))
         assert err < 1e-6 and conditioning.gain_forward_error(lqr, K, P) >= err
 
-    @pytest.mark.parametrize("name", ["pendulum", "random3", "random8", "shear", "slicot"])
+    @pytest.mark.parametrize("name", list(ORDINARY))
     def test_ordinary_optima_silent_and_estimate_small(self, name):
-        lqr = {
-            "pendulum": systems.pendulum,
-            "random3": lambda: systems.random_system(3, 2, 1),
-            "random8": lambda: systems.random_system(8, 3, 11),
-            "shear": systems.shear_building,
-            "slicot": systems.slicot_building,
-        }[name]()
+        lqr = ORDINARY[name]()
         with no_warning():
             K, P = lqr.optimal_gain(return_value_matrix=True)
         assert conditioning.gain_forward_error(lqr, K, P) < 1e-8

@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import I2, no_warning, rel
+from numerics_helpers import I2, ORDINARY, no_warning, rel
 
 from lqrlib import (
     accuracy,
@@ -182,18 +182,9 @@ class TestIllConditionedWarning:
         with pytest.warns(IllConditionedWarning, match=r"relative error up to about .* in torch\.float64 \(bound 1e-06"):
             lqr.cost(K)
 
-    @pytest.mark.parametrize(
-        "name",
-        ["pendulum", "random3", "random8", "shear", "slicot"],
-    )
+    @pytest.mark.parametrize("name", list(ORDINARY))
     def test_ordinary_problems_do_not_warn(self, name):
-        lqr = {
-            "pendulum": systems.pendulum,
-            "random3": lambda: systems.random_system(3, 2, 1),
-            "random8": lambda: systems.random_system(8, 3, 11),
-            "shear": systems.building,
-            "slicot": systems.slicot_building,
-        }[name]()
+        lqr = ORDINARY[name]()
         with no_warning():
             K_star = lqr.optimal_gain()
             gains = [K_star]

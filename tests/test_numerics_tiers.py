@@ -23,7 +23,7 @@ import torch
 from conftest import make_lqr, make_stabilizing_gain
 from numerics_helpers import recorded, slow_mode_system
 
-from lqrlib import LQR, accuracy, conditioning, systems
+from lqrlib import LQR, accuracy, conditioning, structured, systems
 from lqrlib.linalg import warn_rtol
 
 ROUNDING = 1 - 1e-9
@@ -61,7 +61,7 @@ def test_bounds_above_free_above_exact(name, lqr, K):
     with recorded():  # the ill-conditioned families warn; what is judged here is the order of the tiers
         pt = lqr.at(K)
         lam = float(torch.linalg.vector_norm(pt.transition_term.detach()))
-        for scale in (0.0, 1.0, 1e3):  # the screen holds whatever |Lambda| is
+        for scale in (0.0, 1.0, 1e3):  # tier 1 holds whatever |Lambda| is
             free = conditioning.estimates(pt, exact=False, lam_norm=scale * lam)
             exact = conditioning.estimates(pt, exact=True, lam_norm=scale * lam)
             for what in WHAT:
@@ -87,8 +87,8 @@ def test_singular_q_is_bounded_through_sigma():
     lqr, K = slow_mode_system(1e-4)  # Q = O diag(0, 1, 1) O'
     with recorded():
         pt = lqr.at(K)
-        pt.P  # noqa: B018
-        pt.__dict__["E"] = pt.lqr.R @ pt.K - pt.lqr.gamma * pt.lqr.B.mT @ pt.P @ pt.Acl  # E without its check
+        s = pt.lqr
+        pt.__dict__["E"] = structured.residual(s.R, s.B, pt.P, pt.Acl, pt.K, s.gamma)  # E without its check
         assert conditioning._relative_one(pt, "E", "bounds", None) == math.inf
         pt.Sigma  # noqa: B018
         assert conditioning._relative_one(pt, "E", "bounds", None) < warn_rtol(lqr.dtype)
@@ -109,7 +109,6 @@ def test_optimal_gain_free_bound_is_above_its_estimate(make):
     for q in (None, q_Q):  # W_a <= P / lmin(Q + K'RK), and the looser P / lmin(Q)
         free = conditioning._gain_error_free(lqr, K, P, q)
         assert free >= ROUNDING * est, (q, free, est)
-
 
 
 def test_weight_floors_are_the_smallest_eigenvalues_or_zero_at_rounding_level():

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from lqrlib import BACKENDS, PolicyPoint, systems
+from lqrlib import BACKENDS, PolicyPoint, fuzz, systems
 from lqrlib._validation import check_positive_float, check_positive_int
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from lqrlib.harness import (
@@ -80,7 +80,7 @@ def closed_forms_vs_autograd(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
     """
     lqr = systems.random_system(n, m, seed)
     gen = torch.Generator().manual_seed(gain_seed)
-    K = gain_scale * torch.randn(m, n, generator=gen, dtype=torch.float64)
+    K = fuzz.perturb(gain_scale * torch.randn(m, n, generator=gen, dtype=torch.float64), "start")
     while not lqr.is_stabilizing(K):
         K = K / 2
     theta = vec(K)
@@ -221,9 +221,16 @@ class ValueIterationVsScipy:
     ``vi_rho``
         ``rho(sqrt(gamma) (A - B K))`` of the gain of its last finite iterate.
     ``scipy_rho``
-        The same for the gain of scipy's ``solve_discrete_are`` (unpolished).
+        The same for the gain of scipy's ``solve_discrete_are`` (unpolished);
+        NaN where scipy found no solution at all (``scipy_raised``).
+    ``scipy_raised``
+        The name of the error :func:`lqrlib.riccati.riccati_solution` raised,
+        or ``""``. Which way scipy fails on a hopeless problem (an error, or
+        a P whose gain is not stabilizing) depends on the machine's rounding;
+        that no float64 reference is stabilizing does not
+        (:meth:`stabilizing_reference`).
     ``gain_gap``
-        ``|K_vi - K_scipy|_F / |K_scipy|_F``.
+        ``|K_vi - K_scipy|_F / |K_scipy|_F`` (NaN where scipy raised).
     ``optimal_gain_error``
         ``""`` when :meth:`LQR.optimal_gain` (scipy, polished and checked)
         succeeds, else the name of the error it raised.
@@ -235,13 +242,20 @@ class ValueIterationVsScipy:
     vi_finite: list
     vi_rho: list
     scipy_rho: list
+    scipy_raised: list
     gain_gap: list
     optimal_gain_error: list
+    vi_stabilizing: list
+    scipy_stabilizing: list
     rtol: float = 1e-14
 
     def vi_stopped(self, i):
         """Whether value iteration met its stopping test (relative change <= ``rtol``) at size index ``i``."""
         return self.vi_finite[i] and self.vi_change[i] <= self.rtol
+
+    def stabilizing_reference(self, i):
+        """Whether either reference gives a gamma-stabilizing gain at size index ``i`` (lqrlib's one decision)."""
+        return self.vi_stabilizing[i] or self.scipy_stabilizing[i]
 
 
 
@@ -256,12 +270,15 @@ def value_iteration_vs_scipy(sizes=(8, 16, 24, 32, 48), m=1, rtol=1e-14, max_ite
     """
     rtol = check_positive_float(rtol, "rtol")
     max_iter = check_positive_int(max_iter, "max_iter")
-    out = ValueIterationVsScipy(list(sizes), [], [], [], [], [], [], [], rtol)
+    out = ValueIterationVsScipy(list(sizes), *([] for _ in range(10)), rtol=rtol)
     for n in sizes:
         lqr = systems.random_system(n, m, n)
         P, it, change, finite = riccati_map_iterates(lqr, rtol, max_iter)
         K_vi = riccati_gain(lqr, P)
-        K_sp = riccati_gain(lqr, riccati_solution(lqr))
+        try:
+            K_sp, raised = riccati_gain(lqr, riccati_solution(lqr)), ""
+        except (NoStabilizingGainError, RiccatiAccuracyError) as exc:
+            K_sp, raised = None, type(exc).__name__
         try:
             lqr.optimal_gain()
             err = ""
@@ -271,8 +288,16 @@ def value_iteration_vs_scipy(sizes=(8, 16, 24, 32, 48), m=1, rtol=1e-14, max_ite
         out.vi_change.append(change)
         out.vi_finite.append(finite)
         out.vi_rho.append(lqr.discounted_radius(K_vi))
-        out.scipy_rho.append(lqr.discounted_radius(K_sp))
-        out.gain_gap.append(float(torch.linalg.matrix_norm(K_vi - K_sp) / torch.linalg.matrix_norm(K_sp)))
+        out.vi_stabilizing.append(lqr.is_stabilizing(K_vi))
+        out.scipy_raised.append(raised)
+        if K_sp is None:
+            out.scipy_rho.append(math.nan)
+            out.scipy_stabilizing.append(False)
+            out.gain_gap.append(math.nan)
+        else:
+            out.scipy_rho.append(lqr.discounted_radius(K_sp))
+            out.scipy_stabilizing.append(lqr.is_stabilizing(K_sp))
+            out.gain_gap.append(float(torch.linalg.matrix_norm(K_vi - K_sp) / torch.linalg.matrix_norm(K_sp)))
         out.optimal_gain_error.append(err)
     return out
 

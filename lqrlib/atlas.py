@@ -48,7 +48,7 @@ class CurvatureAtlas:
     discounted_radius : numpy.ndarray
         ``rho(sqrt(gamma) (A - B K))`` at every grid point.
     stabilizing : numpy.ndarray of bool
-        Where the gain is gamma-stabilizing (``discounted_radius < 1``).
+        Where the gain is gamma-stabilizing (``discounted_radius < 1 - 4 n eps``, :func:`lqrlib.linalg.gamma_stability`).
     cost : numpy.ndarray
         ``J(K)``.
     hessian_eigenvalues : numpy.ndarray, shape (len(k2), len(k1), 2)
@@ -146,10 +146,11 @@ def curvature_atlas(lqr, k1, k2):
 
     Notes
     -----
-    The stability of all grid points is decided by one batched eigenvalue
-    computation; only stabilizing points are evaluated, each by
-    :meth:`lqrlib.LQR.at` (the closed forms of Eqs 8, 16, 18, 19, 21-23),
-    and the eigenvalues and Newton solves are batched at the end.
+    Each grid point is judged by :meth:`lqrlib.LQR.at`, whose stability
+    decision (:func:`lqrlib.linalg.gamma_stability`) marks the cell;
+    stabilizing points are evaluated there (the closed forms of Eqs 8, 16,
+    18, 19, 21-23), and the eigenvalues and Newton solves are batched at the
+    end.
     """
     if not isinstance(lqr, LQR):
         raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
@@ -161,21 +162,18 @@ def curvature_atlas(lqr, k1, k2):
     K1, K2 = np.meshgrid(k1, k2)
     theta = torch.as_tensor(np.stack([K1.ravel(), K2.ravel()], axis=1), dtype=lqr.dtype, device=lqr.device)
     Ks = unvec(theta, m, n)
-    Acl = lqr.A - lqr.B @ Ks
-    rho = lqr.gamma**0.5 * torch.linalg.eigvals(Acl).abs().amax(-1)
-    rho = rho.cpu().numpy()
+    rho = np.full(K1.size, np.nan)
 
     idx, costs, hess, gn, grads, gn_dirs, ill = [], [], [], [], [], [], []
-    for i in np.flatnonzero(rho < 1):
-        with collect_ill_conditioned() as flagged:
-            try:
-                pt = lqr.at(Ks[i])
-                values = (float(pt.cost), pt.hessian, pt.gauss_newton, pt.grad,
-                          vec(-torch.linalg.solve(pt.G, pt.E)))
-            except NotStabilizingError:  # the batched and the point's own test disagree at the edge
-                values = None
-        if values is None:
+    for i in range(K1.size):
+        try:  # the point's own decision (lqrlib.linalg.gamma_stability) marks the cell
+            pt = lqr.at(Ks[i])
+        except NotStabilizingError:
+            rho[i] = lqr.discounted_radius(Ks[i])
             continue
+        rho[i] = pt.discounted_radius
+        with collect_ill_conditioned() as flagged:
+            values = (float(pt.cost), pt.hessian, pt.gauss_newton, pt.grad, vec(-torch.linalg.solve(pt.G, pt.E)))
         idx.append(i)
         ill.append(bool(flagged))
         for store, v in zip((costs, hess, gn, grads, gn_dirs), values):

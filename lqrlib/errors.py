@@ -25,7 +25,10 @@ class LQRInputError(ValueError):
 
 
 class NotStabilizingError(LQRInputError):
-    """A gain ``K`` is not gamma-stabilizing: rho(sqrt(gamma) (A - B K)) >= 1.
+    """A gain ``K`` is not gamma-stabilizing: rho(sqrt(gamma) (A - B K)) >= 1 - 4 n eps.
+
+    The decision is :func:`lqrlib.linalg.gamma_stability`'s, the one every
+    path of lqrlib takes.
 
     The discounted cost, its gradient and Hessians are infinite (or undefined)
     there, so lqrlib refuses to evaluate them instead of returning NaN.
@@ -101,7 +104,11 @@ def not_stabilizing_message(name, rho):
     ``name`` is the argument (``"K"``, ``"K0"``, ...) and ``rho`` its
     discounted radius ``rho(sqrt(gamma) (A - B K))``.
     """
-    return f"{name} is not gamma-stabilizing: rho(sqrt(gamma) (A - B {name})) = {rho:.6g}, expected < 1"
+    shown = f"{rho:.17g}" if abs(rho - 1) < 1e-6 else f"{rho:.6g}"  # near 1, the digits that decided
+    return (
+        f"{name} is not gamma-stabilizing: rho(sqrt(gamma) (A - B {name})) = {shown}, "
+        "expected < 1 - 4 n eps (lqrlib.linalg.gamma_stability)"
+    )
 
 
 @contextlib.contextmanager

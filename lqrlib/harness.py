@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from . import fuzz
 from ._validation import check_positive_float, check_positive_int
 from .errors import LQRInputError
 from .optimizers import run
@@ -102,7 +103,7 @@ def stabilizing_draws(lqr, K_star, count, scale, seed, max_draws):
     gen = torch.Generator().manual_seed(seed)
     out = []
     for _ in range(max_draws):
-        K0 = K_star + scale * torch.randn(lqr.m, lqr.n, generator=gen, dtype=lqr.dtype)
+        K0 = fuzz.perturb(K_star + scale * torch.randn(lqr.m, lqr.n, generator=gen, dtype=lqr.dtype), "start")
         if lqr.is_stabilizing(K0):
             out.append(K0)
             if len(out) == count:

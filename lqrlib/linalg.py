@@ -33,6 +33,10 @@ __all__ = [
     "commutation",
     "kron",
     "spectral_radius",
+    "STABILITY_MARGIN",
+    "stability_margin",
+    "discounted_radius",
+    "gamma_stability",
     "SteinSolver",
     "WARN_RTOL",
     "ERROR_FACTOR",
@@ -122,6 +126,55 @@ def spectral_radius(M):
     return float(torch.linalg.eigvals(M.detach()).abs().max())
 
 
+#: lqrlib's one stability decision: ``A`` is a gamma-contraction when
+#: ``rho(sqrt(gamma) A) < 1 - STABILITY_MARGIN * n * eps`` (see :func:`gamma_stability`).
+STABILITY_MARGIN = 4
+
+
+def stability_margin(n, dtype):
+    """``STABILITY_MARGIN * n * eps``: how far below 1 a discounted radius must lie to count as stable."""
+    return STABILITY_MARGIN * n * torch.finfo(dtype).eps
+
+
+def discounted_radius(A, gamma):
+    """``rho(sqrt(gamma) A)`` of a square matrix (a Python float), as :func:`gamma_stability` computes it."""
+    return math.sqrt(gamma) * spectral_radius(A)
+
+
+def gamma_stability(A, gamma):
+    """lqrlib's one decision whether ``sqrt(gamma) A`` is a contraction: ``(stable, rho)``.
+
+    ``stable`` is ``rho < 1 - STABILITY_MARGIN * n * eps`` with
+    ``rho = rho(sqrt(gamma) A)`` from ``torch.linalg.eigvals``. Every path of
+    lqrlib that asks whether a gain is gamma-stabilizing asks this function
+    (:meth:`lqrlib.LQR.is_stabilizing`, :class:`lqrlib.PolicyPoint`,
+    :class:`SteinSolver`, the line searches, grids and start draws through
+    them), so a point that was built can always be evaluated.
+
+    The margin (``4 n eps``, 2.7e-15 for n = 3 in float64) is the rounding
+    error of a computed eigenvalue of a well-conditioned matrix: a closed loop
+    exactly on the boundary ``|lambda| = 1 / sqrt(gamma)``, whose computed
+    radius lands within a few ulps of 1 on either side depending on the BLAS
+    and CPU, is judged not stabilizing on every machine. (Eigenvalues of a
+    nearly defective matrix can carry far larger errors; no margin makes a
+    decision there machine-independent, and none is claimed.)
+
+    Parameters
+    ----------
+    A : torch.Tensor
+        Square matrix ``(n, n)``, e.g. the closed loop ``A - B K``.
+    gamma : float
+        Discount factor.
+
+    Returns
+    -------
+    (bool, float)
+        The decision and the discounted radius ``rho(sqrt(gamma) A)``.
+    """
+    rho = discounted_radius(A, gamma)
+    return rho < 1 - stability_margin(A.shape[-1], A.dtype), rho
+
+
 def _check_stein_rhs(A, C):
     n = A.shape[0]
     if not isinstance(C, torch.Tensor) or C.dim() < 2 or tuple(C.shape[-2:]) != (n, n):
@@ -209,7 +262,6 @@ class _SchurFactors:
         # A' = A^H = U T^H U^H = (U J)(J T^H J)(J U^H), J the reversal: J T^H J is upper triangular
         self.T_adj = torch.as_tensor(np.ascontiguousarray(T.conj().T[::-1, ::-1])).to(**to)
         self.U_adj = torch.as_tensor(np.ascontiguousarray(U[:, ::-1])).to(**to)
-        self.rho = math.sqrt(gamma) * float(np.abs(np.diag(T)).max())
 
     def solve(self, C, adjoint):
         T, U = (self.T_adj, self.U_adj) if adjoint else (self.T, self.U)
@@ -277,8 +329,11 @@ class SteinSolver:
     (scipy/LAPACK, on the CPU, in float64), then ``n`` triangular solves in
     torch in the input's (complex) dtype on its device. Its autograd rule is
     the adjoint Stein solve (a custom ``torch.autograd.Function`` whose
-    backward is differentiable again, so autograd Hessians work). Only when
-    the Schur form confirms ``rho(F) >= 1`` does it raise.
+    backward is differentiable again, so autograd Hessians work).
+
+    **Stability** is decided once, before either path, by
+    :func:`gamma_stability` (lqrlib's one decision, with its margin); a
+    solver that was built solves, it never refuses later.
 
     **Accuracy** (the contract is stated in :class:`lqrlib.IllConditionedWarning`).
     :attr:`condition` estimates
@@ -310,6 +365,10 @@ class SteinSolver:
     warn : bool, optional
         Emit :class:`lqrlib.IllConditionedWarning` when the estimated error
         exceeds the bound (default True).
+    radius : float, optional
+        ``rho(sqrt(gamma) A)`` when the caller has already judged ``A``
+        stable by :func:`gamma_stability` (as :class:`lqrlib.PolicyPoint`
+        does); the decision is then not taken again.
 
     Attributes
     ----------
@@ -319,14 +378,24 @@ class SteinSolver:
     Raises
     ------
     NotStabilizingError
-        If ``sqrt(gamma) A`` is not a contraction (``rho >= 1`` in its Schur form).
+        If ``sqrt(gamma) A`` is not a contraction by :func:`gamma_stability`.
+    LQRInputError
+        With ``algorithm="doubling"``, if the powers do not decay (strong
+        transient growth; ``"auto"`` would take the Schur solve).
     """
 
-    def __init__(self, A, gamma, max_doublings=64, algorithm="auto", warn=True):
+    def __init__(self, A, gamma, max_doublings=64, algorithm="auto", warn=True, radius=None):
         gamma = check_stein_operator(A, gamma)
         if algorithm not in ("auto", "doubling", "schur"):
             raise LQRInputError(f"algorithm must be 'auto', 'doubling' or 'schur', got {algorithm!r}")
-        self.A, self.gamma = A, gamma
+        if radius is None:
+            stable, radius = gamma_stability(A, gamma)
+            if not stable:
+                raise NotStabilizingError(
+                    f"sqrt(gamma) A is not a contraction: spectral radius {radius:.17g}, expected below "
+                    f"1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
+                )
+        self.A, self.gamma, self._radius = A, gamma, float(radius)
         eps = torch.finfo(A.dtype).eps
         self._bound = math.inf
         self._watch = False
@@ -339,13 +408,12 @@ class SteinSolver:
             self.powers = self._doubling(A, gamma, max_doublings, eps)
         if self.powers is None:
             if algorithm == "doubling":
-                raise NotStabilizingError(
-                    "sqrt(gamma) A is not a contraction: its powers did not decay in "
-                    f"{max_doublings} doublings (spectral radius "
-                    f"{spectral_radius(math.sqrt(gamma) * A):.6g}, expected < 1); "
-                    "algorithm='auto' would try the Schur solve"
+                raise LQRInputError(
+                    "the doubling powers of sqrt(gamma) A did not decay in "
+                    f"{max_doublings} doublings (spectral radius {self._radius:.6g}: strong transient "
+                    "growth); algorithm='auto' would take the Schur solve"
                 )
-            self._schur(A, gamma, eps)
+            self._factors = _SchurFactors(A, gamma)
         self.path = "doubling" if self.powers is not None else "schur"
         if warn:
             self.check_conditioning()
@@ -371,23 +439,10 @@ class SteinSolver:
             F = F @ F
         return None
 
-    def _schur(self, A, gamma, eps):
-        self._factors = _SchurFactors(A, gamma)
-        rho = self._factors.rho
-        n = A.shape[0]
-        if not rho < 1 - 4 * n * eps:
-            raise NotStabilizingError(
-                "sqrt(gamma) A is not a contraction: the diagonal of its Schur form has "
-                f"spectral radius {rho:.17g}, expected < 1"
-                + ("" if rho >= 1 else f" by more than rounding ({4 * n * eps:.2g})")
-            )
-
     @property
     def discounted_radius(self):
-        """``rho(sqrt(gamma) A)``: from the Schur form on the Schur path, else from eigvals."""
-        if self._factors is not None:
-            return self._factors.rho
-        return spectral_radius(math.sqrt(self.gamma) * self.A)
+        """``rho(sqrt(gamma) A)``, as :func:`gamma_stability` judged it."""
+        return self._radius
 
     @cached_property
     def condition(self):
@@ -509,10 +564,11 @@ def solve_stein_kronecker(A, C, gamma, adjoint=False):
     """
     gamma = check_stein_operator(A, gamma)
     _check_stein_rhs(A, C)
-    rho = math.sqrt(gamma) * spectral_radius(A)
-    if not rho < 1:
+    stable, rho = gamma_stability(A, gamma)
+    if not stable:
         raise NotStabilizingError(
-            f"sqrt(gamma) A must be a contraction for a unique PSD solution; spectral radius {rho:.6g}, expected < 1"
+            "sqrt(gamma) A must be a contraction for a unique PSD solution; spectral radius "
+            f"{rho:.17g}, expected below 1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
         )
     n = A.shape[-1]
     At = A.mT if adjoint else A

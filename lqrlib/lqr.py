@@ -11,7 +11,7 @@ from functools import cached_property
 
 import torch
 
-from . import conditioning, structured
+from . import conditioning, fuzz, structured
 from ._validation import (
     as_tensor,
     check_finite,
@@ -23,7 +23,7 @@ from ._validation import (
 )
 from .backends import BACKENDS
 from .errors import LQRInputError, NotStabilizingError, not_stabilizing_message
-from .linalg import SteinSolver, spectral_radius, unvec, vec
+from .linalg import SteinSolver, discounted_radius, gamma_stability, unvec, vec
 from .riccati import optimal_gain
 
 __all__ = ["LQR", "PolicyPoint", "BACKENDS"]
@@ -99,7 +99,8 @@ class LQR:
             if t.dim() != 2:
                 raise LQRInputError(f"{name} must be a 2-D matrix, got shape {tuple(t.shape)}")
             check_finite(t, name)
-            mats[name] = t
+            # the rounding fuzz (off unless LQRLIB_FUZZ_SEED is set): a few ulps, symmetric for weights
+            mats[name] = fuzz.perturb(t, name, symmetric=name not in ("A", "B"))
         n = mats["A"].shape[0]
         check_shape(mats["A"], "A", (n, n))
         check_shape(mats["B"], "B", (n, None))
@@ -161,23 +162,25 @@ class LQR:
         return self.A - self.B @ self.as_gain(K)
 
     def discounted_radius(self, K):
-        """``rho(sqrt(gamma) (A - B K))``; K is gamma-stabilizing iff this is < 1.
+        """``rho(sqrt(gamma) (A - B K))`` (a float; see :meth:`is_stabilizing` for the decision).
 
         (:func:`lqrlib.linalg.spectral_radius` is the plain ``rho(M)``.)
         """
-        Acl = self.closed_loop(K).detach()
-        return self.gamma**0.5 * spectral_radius(Acl)
+        return discounted_radius(self.closed_loop(K).detach(), self.gamma)
 
     def is_stabilizing(self, K):
-        """Whether ``K`` is gamma-stabilizing, ``rho(sqrt(gamma) (A - B K)) < 1``.
+        """Whether ``K`` is gamma-stabilizing: ``rho(sqrt(gamma) (A - B K)) < 1 - 4 n eps``.
 
-        Returns False (rather than raising) for a well-shaped ``K`` with
-        non-finite entries.
+        lqrlib's one stability decision (:func:`lqrlib.linalg.gamma_stability`,
+        whose margin keeps a gain exactly on the boundary unstable on every
+        machine); :meth:`at` takes the same decision, so ``lqr.at(K)``
+        succeeds exactly when this is True. Returns False (rather than
+        raising) for a well-shaped ``K`` with non-finite entries.
         """
         K = self._gain_tensor(K, "K")
         if not bool(torch.isfinite(K.detach()).all()):
             return False
-        return self.discounted_radius(K) < 1
+        return gamma_stability(self.A - self.B @ K.detach(), self.gamma)[0]
 
     # -- evaluation ----------------------------------------------------------
 
@@ -284,15 +287,15 @@ class PolicyPoint:
         self.lqr, self.K, self.backend = lqr, K, _check_backend(backend)
         self._impl = BACKENDS[backend]
         self.Acl = lqr.A - lqr.B @ K
-        rho = lqr.gamma**0.5 * spectral_radius(self.Acl)
-        if not rho < 1:
+        stable, rho = gamma_stability(self.Acl.detach(), lqr.gamma)
+        if not stable:
             raise NotStabilizingError(not_stabilizing_message("K", rho))
         self.discounted_radius = rho
 
     @cached_property
     def stein(self):
-        """Shared Stein solver for the closed loop (structured backend)."""
-        return SteinSolver(self.Acl, self.lqr.gamma)
+        """Shared Stein solver for the closed loop (structured backend); stability was decided above."""
+        return SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius)
 
     @cached_property
     def P(self):

@@ -63,6 +63,7 @@ from .errors import (
     LQRInputError,
     NoStabilizingGainError,
     NotStabilizingError,
+    not_stabilizing_message,
 )
 from .linalg import unvec, vec
 from .lqr import LQR
@@ -430,10 +431,9 @@ def classical_update(lqr, C, F):
             f"C must be (q, {A.shape[0]}) and F ({B.shape[1]}, q), got C {C.shape} and F {F.shape}"
         )
     K = F @ C
+    if not lqr.is_stabilizing(K):
+        raise NotStabilizingError(not_stabilizing_message("F C", lqr.discounted_radius(K)))
     Acl = np.sqrt(g) * (A - B @ K)
-    rho = max(abs(np.linalg.eigvals(Acl)))
-    if not rho < 1:
-        raise NotStabilizingError(f"F C is not gamma-stabilizing: rho(sqrt(gamma) (A - B F C)) = {rho:.6g}")
     P = scipy.linalg.solve_discrete_lyapunov(Acl.T, Q + K.T @ R @ K)
     Sigma = scipy.linalg.solve_discrete_lyapunov(Acl, S_eff)
     G = R + g * B.T @ P @ B
@@ -862,9 +862,10 @@ class Landscape:
 def landscape(lqr, policy, t1, t2):
     """Cost and curvature of a two-parameter class (``policy.p == 2``) on the grid ``t1 x t2``.
 
-    The pattern of :func:`lqrlib.atlas.curvature_atlas`, in ``theta``: one
-    batched eigenvalue computation decides stability, then each stabilizing
-    point is evaluated by :meth:`LinearPolicy.at`.
+    The pattern of :func:`lqrlib.atlas.curvature_atlas`, in ``theta``: each
+    grid point is evaluated by :meth:`LinearPolicy.at`, whose stability
+    decision (:func:`lqrlib.linalg.gamma_stability`) marks the cell, so
+    ``stabilizing`` is ``spectral_radius < 1 - 4 n eps`` cell by cell.
     """
     policy.check(lqr)
     if policy.p != 2:
@@ -877,18 +878,18 @@ def landscape(lqr, policy, t1, t2):
         axes.append(a)
     T1, T2 = np.meshgrid(*axes)
     theta = torch.as_tensor(np.stack([T1.ravel(), T2.ravel()], 1), dtype=lqr.dtype, device=lqr.device)
-    Acl = lqr.A - lqr.B @ policy.gain(theta)
-    rho = (lqr.gamma**0.5 * torch.linalg.eigvals(Acl).abs().amax(-1)).cpu().numpy()
     N = T1.size
-    cost, eh, eg, gr = np.full(N, np.nan), np.full((N, 2), np.nan), np.full((N, 2), np.nan), np.full((N, 2), np.nan)
+    rho, cost = np.full(N, np.nan), np.full(N, np.nan)
+    eh, eg, gr = np.full((N, 2), np.nan), np.full((N, 2), np.nan), np.full((N, 2), np.nan)
     stab = np.zeros(N, dtype=bool)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IllConditionedWarning)
-        for i in np.flatnonzero(rho < 1):
+        for i in range(N):
             pt = _at_or_none(policy, lqr, theta[i])
             if pt is None:
+                rho[i] = lqr.discounted_radius(policy.gain(theta[i]))
                 continue
-            stab[i] = True
+            stab[i], rho[i] = True, pt.point.discounted_radius
             cost[i] = float(pt.cost)
             eh[i] = torch.linalg.eigvalsh(pt.hessian).cpu().numpy()
             eg[i] = torch.linalg.eigvalsh(pt.gauss_newton).cpu().numpy()

@@ -21,11 +21,10 @@ from ._validation import check_positive_float, check_positive_int
 from .errors import (
     LQRInputError,
     NoStabilizingGainError,
-    NotStabilizingError,
     RiccatiAccuracyError,
     not_stabilizing_message,
 )
-from .linalg import SteinSolver, spectral_radius
+from .linalg import SteinSolver, gamma_stability
 
 __all__ = [
     "is_stabilizable",
@@ -265,13 +264,11 @@ def riccati_solution(lqr):
 def _hewer_step(lqr, K):
     """One Newton-Kleinman/Hewer step: P of the gain K (Eq 8, one Stein solve), or None if K is not stabilizing."""
     Acl = lqr.A - lqr.B @ K
-    if not lqr.gamma**0.5 * spectral_radius(Acl) < 1:
+    stable, rho = gamma_stability(Acl, lqr.gamma)
+    if not stable:
         return None
-    try:
-        # warn=False: a polishing step is judged by the Riccati residual, not by a warning
-        solver = SteinSolver(Acl, lqr.gamma, warn=False)
-    except NotStabilizingError:
-        return None
+    # warn=False: a polishing step is judged by the Riccati residual, not by a warning
+    solver = SteinSolver(Acl, lqr.gamma, warn=False, radius=rho)
     return structured.value_matrix(solver, lqr.Q, lqr.R, K)
 
 
@@ -330,10 +327,10 @@ def _raise_dare_not_stabilizing(lqr, rho):
 
 def _check_stabilizing_solution(lqr, P, how):
     K = riccati_gain(lqr, P)
-    rho = lqr.gamma**0.5 * spectral_radius(lqr.A - lqr.B @ K)
-    if not rho < 1 and how != "value iteration":
+    stable, rho = gamma_stability(lqr.A - lqr.B @ K, lqr.gamma)
+    if not stable and how != "value iteration":
         _raise_dare_not_stabilizing(lqr, rho)  # issue 16 hook: a true message for the Riccati method
-    if not rho < 1:
+    if not stable:
         raise RiccatiAccuracyError(
             f"{how} converged to a Riccati solution whose gain is not gamma-stabilizing "
             f"({not_stabilizing_message('K', rho)}): Q leaves a mode of "

@@ -15,7 +15,7 @@ import pytest
 import torch
 from hypothesis import HealthCheck, settings
 
-from lqrlib import LQR
+from lqrlib import LQR, fuzz
 
 # One torch thread per test process (and per xdist worker): with two, OpenMP
 # oversubscribes the machine under load and small solves get 20x slower.
@@ -87,7 +87,7 @@ def make_stabilizing_gain(lqr, seed, scale=0.3, margin=0.95):
         base = lqr.optimal_gain().detach()
         margin = max(margin, (1 + lqr.discounted_radius(base)) / 2)
     for _ in range(60):
-        K = base + D
+        K = fuzz.perturb(base + D, "start")
         if lqr.discounted_radius(K) <= margin:
             return K
         D = D / 2
@@ -110,3 +110,26 @@ def rel_err(a, b):
     """``|a - b| / max(|b|, tiny)`` in the Frobenius / Euclidean norm (a float)."""
     a, b = torch.as_tensor(a, dtype=torch.float64), torch.as_tensor(b, dtype=torch.float64)
     return float(torch.linalg.norm((a - b).flatten()) / max(float(torch.linalg.norm(b.flatten())), 1e-300))
+
+
+# -- the rounding fuzz (lqrlib.fuzz; `make fuzz`) ---------------------------------------
+
+
+def pytest_configure(config):
+    config.addinivalue_line(
+        "markers",
+        "exact(reason): the subject is exact structure (a constructor's entries, a mode exactly on "
+        "the unit circle, a singular weight, a point exactly on the boundary); under the rounding "
+        "fuzz the test runs unperturbed. The reason, one line, is required.",
+    )
+
+
+@pytest.fixture(autouse=True)
+def _exact_structure_runs_unperturbed(request, monkeypatch):
+    """Under LQRLIB_FUZZ_SEED, a test marked ``exact`` sees the data exactly as written."""
+    marker = request.node.get_closest_marker("exact")
+    if marker is None:
+        return
+    if not (marker.args and isinstance(marker.args[0], str) and marker.args[0].strip()):
+        raise pytest.UsageError(f"{request.node.nodeid}: @pytest.mark.exact needs a one-line reason")
+    monkeypatch.setattr(fuzz, "SEED", None)

@@ -57,10 +57,16 @@ def test_hessian_assembly_timing_and_notes():
     t = protocols.hessian_assembly_timing([8, 32], backends=("kronecker", "structured"), family="reconstruction",
                                           repeats=1)
     assert all(math.isfinite(x) and x > 0 for x in (t.seconds["kronecker"][0], t.seconds["structured"][0]))
-    # random_system(32, 1, 32) has no computable K* in float64: recorded, not timed silently
-    assert 32 in t.notes and "not computable" in t.notes[32]
-    with pytest.raises((NoStabilizingGainError, RiccatiAccuracyError)):
+    # random_system(32, 1, 32) is at the edge of float64 (open-loop radius ~2.8, one input): where K* is
+    # not computable (on every machine seen so far) that is recorded, never timed silently; whether it is
+    # computable is the machine's business, the note's agreement with optimal_gain is not
+    try:
         systems.random_system(32, 1, 32).optimal_gain()
+        computable = True
+    except (NoStabilizingGainError, RiccatiAccuracyError):
+        computable = False
+    assert (32 in t.notes) == (not computable)
+    assert computable or "not computable" in t.notes[32]
     assert 8 not in t.notes
     s = protocols.hessian_assembly_timing([8, 16, 24], backends=("structured",), family="stable", repeats=1)
     assert all(math.isfinite(x) for x in s.seconds["structured"])
@@ -198,8 +204,10 @@ def test_reference_gains_value_iteration_and_scipy():
     assert r.gain_gap[0] < 1e-10 and r.optimal_gain_error[0] == ""
     lqr = systems.random_system(8, 1, 8)
     assert r.vi_rho[0] == pytest.approx(lqr.discounted_radius(lqr.optimal_gain()), rel=1e-10)
-    # n = 48: no reference is stabilizing in float64, and optimal_gain says so instead of returning a gain
-    assert not r.vi_stopped(1) and r.vi_rho[1] > 1 and r.scipy_rho[1] > 1
+    # n = 48: no float64 reference is stabilizing (value iteration's gain is not; scipy raises, or returns
+    # a P whose gain is not: which of the two depends on the machine), and optimal_gain says so
+    assert not r.stabilizing_reference(1) and r.vi_rho[1] > 1
+    assert r.scipy_raised[1] != "" or r.scipy_rho[1] > 1
     assert r.optimal_gain_error[1] != ""
     with pytest.raises(LQRInputError, match="max_iter"):
         protocols.value_iteration_vs_scipy(sizes=(8,), max_iter=0)

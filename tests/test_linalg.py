@@ -203,7 +203,7 @@ def test_stein_rejects_non_contraction(rho):
     else:
         A = stable(n, rho / math.sqrt(gamma), seed=51)
     C = rhs(n, seed=52)
-    with pytest.raises(NotStabilizingError, match=r"sqrt\(gamma\) A is not a contraction.*expected < 1"):
+    with pytest.raises(NotStabilizingError, match=r"sqrt\(gamma\) A is not a contraction.*expected below 1"):
         solve_stein(A, C, gamma)
     with pytest.raises(NotStabilizingError, match="not a contraction"):
         SteinSolver(A, gamma)

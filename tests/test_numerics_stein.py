@@ -19,13 +19,14 @@ from lqrlib import (
     accuracy,
     LQR,
     IllConditionedWarning,
+    LQRInputError,
     NotStabilizingError,
     SteinSolver,
     conditioning,
     structured,
     systems,
 )
-from lqrlib.linalg import ERROR_FACTOR, solve_stein_kronecker, warn_rtol
+from lqrlib.linalg import ERROR_FACTOR, solve_stein_kronecker, stability_margin, warn_rtol
 
 # -- issue 10, case 1: stabilizing gains that doubling cannot handle ----------------------
 
@@ -43,9 +44,10 @@ class TestNonNormalClosedLoops:
             pt = lqr.at(K)
             assert pt.stein.path == "schur"  # |F|^2 beyond 1/sqrt(eps): doubling is not trusted
             errs = [rel(pt.cost, ref["cost"]), rel(pt.grad, ref["grad"]), rel(pt.hessian, ref["hessian"])]
-        # within the documented estimate, and far better than the warning bound needs
+        # within the documented estimate, and usable: a few-ulp change of the data moves these errors by
+        # a factor of 2 or more (1e-6 to 2e-5 under the rounding fuzz), so the plain bound has a margin of 5
         assert max(errs) <= pt.stein.error_estimate()
-        assert max(errs) < 1e-5
+        assert max(errs) < 1e-4
 
     @pytest.mark.parametrize("seed, direction", [(0, 0), (0, 1), (3, 0)])
     def test_stabilizing_gain_is_evaluated_not_refused(self, seed, direction):
@@ -61,8 +63,10 @@ class TestNonNormalClosedLoops:
             lo, hi = (mid, hi) if lqr.discounted_radius(K_star + mid * D) < 0.967 else (lo, mid)
         K = K_star + lo * D
         assert lqr.is_stabilizing(K)
-        with pytest.raises(NotStabilizingError, match="did not decay"):
+        # doubling alone cannot sum this series; it says so, and does not call a stabilizing gain unstable
+        with pytest.raises(LQRInputError, match="did not decay") as err:
             SteinSolver(lqr.closed_loop(K), lqr.gamma, algorithm="doubling", warn=False)
+        assert not isinstance(err.value, NotStabilizingError)
         # the default path evaluates it, and says that float64 cannot be trusted here
         with pytest.warns(IllConditionedWarning, match=r"ill-conditioned.*Schur method"):
             J = lqr.cost(K)
@@ -110,7 +114,7 @@ class TestNonNormalClosedLoops:
         assert not bad.is_stabilizing(K)
         with pytest.raises(NotStabilizingError, match="not gamma-stabilizing"):
             bad.cost(K)
-        with pytest.raises(NotStabilizingError, match="not a contraction.*Schur form"):
+        with pytest.raises(NotStabilizingError, match="not a contraction.*gamma_stability"):
             SteinSolver(bad.closed_loop(K), bad.gamma, algorithm="schur")
 
 
@@ -139,8 +143,9 @@ class TestEigenbasisThreshold:
         low = LQR(*(x.float() for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), 0.9)
         lam_ref = (ref["hessian"] - lqr.gauss_newton(K).numpy()) / 0.9
         assert rel(low.transition_term(torch.zeros(1, 2)), lam_ref) < 1e-5
-        # ... while float64 still contracts in the eigenbasis (cond(W) < 1e4), accurately
-        assert rel(lqr.transition_term(K), lam_ref) < 1e-10
+        # ... while float64 still contracts in the eigenbasis (cond(W) < 1e4), accurately: a similarity
+        # by W on both sides carries cond(W)^2 eps (2.2e-10 seen under the rounding fuzz, bound 5e-9 here)
+        assert rel(lqr.transition_term(K), lam_ref) < cond_w**2 * torch.finfo(torch.float64).eps
         assert structured.cond_limit(torch.float32) < cond_w <= structured.cond_limit(torch.float64)
 
 
@@ -169,7 +174,16 @@ class TestIllConditionedWarning:
     def test_contract_float32(self, margin):
         lqr, K = accuracy.margin_system(margin, cond=3.0, n=3, m=1, seed=2)
         ref = accuracy.reference(lqr, K, dps=50)
-        errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
+        if margin < 2 * stability_margin(3, torch.float32):
+            # within a few float32 ulps of the boundary: lqrlib's one stability decision may refuse
+            # (rho < 1 - 4 n eps is not resolvable there); if it evaluates, it must warn (below)
+            try:
+                errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
+            except NotStabilizingError as err:
+                assert "expected < 1 - 4 n eps" in str(err)
+                return
+        else:
+            errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
         warned = errs["warned"]
         worst = max(errs[k] for k in ("cost", "grad", "hessian", "hvp"))
         if not warned:

@@ -31,6 +31,7 @@ from lqrlib.optimizers import (
     run,
     solve_direction,
 )
+from lqrlib import systems
 from lqrlib.systems import pendulum, random_system, scalar
 
 F64 = torch.float64
@@ -668,3 +669,21 @@ def test_damped_solve_rejects_unknown_damping_and_makes_descent():
         assert float(g @ d) < 0 and delta > 1.0  # shifted past the eigenvalue -1
     d, delta = damped_solve(H, g, "none")
     assert delta == 0.0 and torch.allclose(H @ d, -g)
+
+
+@pytest.mark.exact("the first trial gain is exactly on the boundary: (z - 3/4)(z^2 - 3z/20 + 5/4), |z|^2 = 1/gamma")
+def test_armijo_step_treats_a_boundary_trial_as_not_stabilizing():
+    # issue 24: a trial gain that the constructor accepted and the Stein solver then refused raised
+    # from inside the search; with one stability decision the trial is built and evaluated, or shrunk
+    lqr, C = systems.output_feedback_example()
+    t = np.linspace(-2, 2, 21)  # t[12] = 0.4 + 4e-16, t[11] = 0.2 + 2e-16, as in the landscape test
+    K_b = torch.tensor([[t[12], t[11]]], dtype=torch.float64) @ torch.as_tensor(C)
+    assert abs(lqr.discounted_radius(K_b) - 1) < 1e-12
+    K_star = lqr.optimal_gain()
+    K0 = K_star - 0.1 * (K_b - K_star)  # so that D = K_b - K0 = 1.1 (K_b - K*) descends from K0
+    pt = lqr.at(K0)
+    D = K_b - K0
+    assert float(pt.grad @ vec(D)) < 0
+    a, new = armijo_step(lqr, pt, D, 1.0)
+    assert a is not None and 0 < a < 1  # the boundary is never accepted: J is infinite there
+    assert lqr.is_stabilizing(new.K) and math.isfinite(float(new.cost))

@@ -1,5 +1,6 @@
 """Structured linear policies K(theta): pullbacks, reductions, optimizers, baselines, bad input."""
 
+import math
 import numpy as np
 import pytest
 import torch
@@ -209,7 +210,30 @@ def test_landscape_marks_the_stabilizing_set_and_indefinite_points():
     assert np.all(np.isfinite(L.cost[L.stabilizing])) and np.all(np.isnan(L.cost[~L.stabilizing]))
     assert np.all(L.gauss_newton_eigenvalues[L.stabilizing][:, 0] > 0)  # Gauss-Newton is always PD
     assert L.indefinite.any()  # the exact Hessian is not
-    np.testing.assert_array_equal(L.stabilizing, L.spectral_radius < 1)
+    # every cell is marked by lqrlib's one stability decision, and that decision is rho < 1 wherever
+    # rounding cannot flip it (cells within 1e-10 of the boundary are not asserted on)
+    T1, T2 = np.meshgrid(t, t)
+    for i, j in np.ndindex(T1.shape):
+        theta = torch.tensor([T1[i, j], T2[i, j]], dtype=torch.float64)
+        assert L.stabilizing[i, j] == lqr.is_stabilizing(pol.gain(theta))
+    away = np.abs(L.spectral_radius - 1) > 1e-10
+    np.testing.assert_array_equal(L.stabilizing[away], L.spectral_radius[away] < 1)
+
+
+@pytest.mark.exact("theta = (0.4, 0.2) is exactly on the boundary: (z - 3/4)(z^2 - 3z/20 + 5/4), |z|^2 = 1/gamma")
+def test_landscape_through_a_boundary_point_marks_it_once():
+    # on the boundary the computed radius lands within ulps of 1, either side, by machine (issue 24):
+    # the cell is marked by the one decision and a marked cell is evaluated, never raised from
+    lqr, C = systems.output_feedback_example()
+    pol = OutputFeedback(C, 1)
+    t = np.linspace(-2, 2, 21)  # the grid of the test above: t[12] = 0.4 + 4e-16, t[11] = 0.2 + 2e-16
+    L = landscape(lqr, pol, t[11:14], t[10:13])
+    assert abs(L.spectral_radius[1, 1] - 1) < 1e-12
+    boundary = pol.gain(torch.tensor([t[12], t[11]], dtype=torch.float64))
+    assert L.stabilizing[1, 1] == lqr.is_stabilizing(boundary)
+    assert np.all(np.isfinite(L.cost[L.stabilizing]))
+    if L.stabilizing[1, 1]:  # the decision said stable: the point evaluates
+        assert math.isfinite(float(lqr.at(boundary).cost))
 
 
 def test_story_actuator_building_columns_are_the_single_actuator_buildings():

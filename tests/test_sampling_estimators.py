@@ -47,8 +47,9 @@ def rel(a, b):
 
 
 def test_double_integrator_is_well_posed(di):
-    assert torch.equal(di.A, torch.tensor([[1.0, 1.0], [0.0, 1.0]], dtype=torch.float64))
-    assert torch.equal(di.B, torch.tensor([[0.0], [1.0]], dtype=torch.float64))
+    # to rounding (the fuzz moves each entry by a few ulps; zeros stay zero)
+    torch.testing.assert_close(di.A, torch.tensor([[1.0, 1.0], [0.0, 1.0]], dtype=torch.float64), rtol=1e-14, atol=0)
+    torch.testing.assert_close(di.B, torch.tensor([[0.0], [1.0]], dtype=torch.float64), rtol=1e-14, atol=0)
     assert di.gamma == 0.9
     K0 = torch.zeros(1, 2, dtype=torch.float64)
     assert di.discounted_radius(K0) == pytest.approx(math.sqrt(0.9))

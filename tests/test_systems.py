@@ -49,6 +49,7 @@ def dare_gain(lqr):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.exact("the scalar constructor's entries compared with ==")
 def test_scalar_paper_case():
     lqr = scalar()
     assert (lqr.n, lqr.m) == (1, 1)
@@ -59,6 +60,7 @@ def test_scalar_paper_case():
     assert lqr.gamma == 0.9
 
 
+@pytest.mark.exact("the scalar constructor's entries compared with ==")
 def test_scalar_custom_values_and_optimum():
     lqr = scalar(a=1.2, b=0.7, q=2.0, r=0.3, sigma0=0.4, sigma_w=0.1, gamma=0.8)
     assert lqr.A.item() == 1.2 and lqr.B.item() == 0.7
@@ -90,6 +92,7 @@ def test_scalar_rejects_bad_input(kwargs, match):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.exact("the pendulum's matrices compared entry by entry with a hand computation")
 def test_pendulum_matrices_by_hand():
     lqr = pendulum()
     ts, g = 0.05, 9.81
@@ -101,6 +104,7 @@ def test_pendulum_matrices_by_hand():
     assert lqr.gamma == 0.9
 
 
+@pytest.mark.exact("the pendulum's state weight compared entry by entry with its rotation")
 def test_pendulum_state_weight_is_rotated():
     Q = np_(pendulum().Q)
     np.testing.assert_allclose(Q, Q.T, rtol=0, atol=0)
@@ -158,6 +162,7 @@ def _redraw(n, m, seed, order=("A", "B", "M", "N")):
     return A, draws["B"], Q, R
 
 
+@pytest.mark.exact("the generator's draw order compared entry by entry with the constructor's matrices")
 @pytest.mark.parametrize("n, m, seed", [(3, 2, 1), (8, 3, 11), (5, 1, 5)])
 def test_random_system_draw_order(n, m, seed):
     lqr = random_system(n, m, seed)
@@ -398,7 +403,9 @@ def test_building_discretization(model, shear):
     assert shear.is_stabilizing(torch.zeros(1, 48, dtype=torch.float64))
 
 
-def test_building_costs_and_noise(shear):
+@pytest.mark.exact("the shear building's weights and noise compared entry by entry with the constructor's")
+def test_building_costs_and_noise():
+    shear = shear_building()  # built here, not by the module fixture: the marker must see its construction
     n = 48
     assert (shear.n, shear.m, shear.gamma) == (48, 1, 0.99)
     np.testing.assert_array_equal(np_(shear.Q), np.eye(n))
@@ -440,6 +447,7 @@ def test_building_paper_starts_often_stabilizing(shear):
     assert kept / draws >= 0.3
 
 
+@pytest.mark.exact("the building constructor's options compared entry by entry with its matrices")
 def test_building_options():
     small = shear_building_model(n_stories=3, floor_mass=[1.0, 2.0, 3.0], story_stiffness=100.0,
                                  actuator_floor=1)
@@ -527,6 +535,7 @@ def test_slicot_building_nearly_quadratic_scale():
     assert abs(b / (0.01 * np.linalg.norm(B_c)) - 1) < 0.05
 
 
+@pytest.mark.exact("the SLICOT file's matrices compared entry by entry with the constructor's")
 def test_slicot_build_file():
     A, B, C = read_slicot(SLICOT_BUILD)
     assert A.shape == (48, 48) and B.shape == (48, 1) and C.shape == (1, 48)
@@ -543,6 +552,7 @@ def test_slicot_build_file():
     assert lqr.is_stabilizing(torch.zeros(1, 48, dtype=torch.float64))
 
 
+@pytest.mark.exact("the SLICOT building's matrices compared entry by entry with the file's")
 def test_building_dispatch_to_slicot():
     lqr = building(SLICOT_BUILD, gamma=0.9, sigma_w=0.5)
     assert lqr.n == 48 and lqr.gamma == 0.9
@@ -557,6 +567,7 @@ def test_building_dispatch_default_is_shear():
         building(42)
 
 
+@pytest.mark.exact("custom weights compared entry by entry with the loaded matrices")
 def test_load_slicot_sparse_and_custom_weights(tmp_path):
     path = tmp_path / "toy.mat"
     A = scipy.sparse.csc_matrix(np.array([[-1.0, 1.0], [0.0, -2.0]]))

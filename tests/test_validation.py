@@ -212,6 +212,7 @@ def test_not_gamma_stabilizing(fn, backend):
     assert lqr.is_stabilizing(K) is False
 
 
+@pytest.mark.exact("sqrt(gamma) (A - B K) = 1 exactly: a gain exactly on the stability boundary")
 def test_boundary_gain_raises_instead_of_nan():
     """A gain exactly on the stability boundary: rho(sqrt(gamma) Acl) = 1."""
     lqr = LQR([[3.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], 0.25)

@@ -54,9 +54,8 @@ def check_gain(lqr, K, name="K"):
     batched = isinstance(K, torch.Tensor) and K.dim() == 3
     Ks = torch.stack([lqr.as_gain(k, name) for k in K]) if batched else lqr.as_gain(K, name)[None]
     for k in Ks:
-        rho = float(lqr.discounted_radius(k))
-        if not rho < 1:
-            raise NotStabilizingError(not_stabilizing_message(name, rho))
+        if not lqr.is_stabilizing(k):
+            raise NotStabilizingError(not_stabilizing_message(name, lqr.discounted_radius(k)))
     return Ks if batched else Ks[0]
 
 

@@ -84,10 +84,15 @@ class TestExpensiveControl:
     def test_inaccurate_solver_is_named(self):
         """random_system(30, 1, 1): scipy's DARE is far off and no Hewer step can repair it."""
         lqr = systems.random_system(30, 1, 1)
+        # scipy fails here one way or another (a P far off, or its own LinAlgError: which, depends on the
+        # machine); lqrlib's answer is the same either way: a RiccatiAccuracyError that calls the failure
+        # numerical, never a claim that no stabilizing gain exists
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
-            with pytest.raises(RiccatiAccuracyError, match=r"Riccati residual.*does not mean that no stabilizing gain exists"):
+            with pytest.raises(RiccatiAccuracyError, match=r"does not mean that no stabilizing gain exists|"
+                                                           r"the failure is numerical") as err:
                 lqr.optimal_gain()
+        assert not isinstance(err.value, NoStabilizingGainError)
 
 
 # -- issue 10, case 5: stabilizability relative to the data's scale -------------------------

@@ -7,6 +7,8 @@
 #                warning and on any cell error)
 #   make check-html   load every built page in headless Chromium (after make book)
 #   make robust  the robustness test at full size (CI runs a documented subset)
+#   make fuzz    the library tests and every notebook under the rounding fuzz,
+#                three seeds (lqrlib/fuzz.py; CI runs the notebooks under one)
 #   make lab     open the notebooks in Jupyter
 #   make clean   remove build outputs (keeps .venv); `make distclean` also .venv
 
@@ -43,7 +45,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # kernels' inline backend and silently drop every figure from the book.
 unexport MPLBACKEND
 
-.PHONY: all venv lint test test-lib test-notebooks book check-html robust lab clean distclean
+.PHONY: all venv lint test test-lib test-notebooks book check-html robust fuzz lab clean distclean
 
 all: test book
 
@@ -75,6 +77,17 @@ robust: venv
 
 test-notebooks: venv
 	$(ONE_THREAD) $(PY) -m pytest -p no:cacheprovider $(XDIST_FLAGS) $(NBVAL_FLAGS) book/
+
+# The rounding fuzz (lqrlib/fuzz.py): LQRLIB_FUZZ_SEED moves every system's data
+# and every drawn start by a few ulps, as another CPU, BLAS or thread count would
+# move the results; the notebook kernels inherit it. A claim that fails under it
+# held by luck of rounding. .ci/run runs the notebooks under CI_FUZZ_SEED (7).
+FUZZ_SEEDS ?= 1 2 3
+fuzz: venv
+	@set -e; for s in $(FUZZ_SEEDS); do \
+	  echo "=== rounding fuzz, LQRLIB_FUZZ_SEED=$$s"; \
+	  LQRLIB_FUZZ_SEED=$$s $(MAKE) --no-print-directory test-lib test-notebooks; \
+	done
 
 # The HTML is rebuilt (every notebook re-executed) only when something it is
 # made from changed: the chapters, the library they import, or the config.

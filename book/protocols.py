@@ -165,8 +165,8 @@ def _timing_gain(lqr):
         note = f"K* not computable ({exc})"
     try:
         K = riccati_gain(lqr, riccati_solution(lqr))
-    except NoStabilizingGainError:
-        return None, note
+    except (NoStabilizingGainError, RiccatiAccuracyError):  # scipy found no P at all (machine-dependent)
+        return None, note + "; scipy's DARE found no solution"
     if lqr.is_stabilizing(K):
         return K, note + "; timed at scipy's inaccurate DARE gain, which is gamma-stabilizing"
     return None, note + "; scipy's DARE gain is not gamma-stabilizing, so nothing can be timed"

@@ -16,12 +16,12 @@ import mpmath
 import numpy as np
 import torch
 
-from . import conditioning, structured
+from . import conditioning, fuzz, structured
 from ._validation import check_positive_float, check_positive_int
 from .errors import IllConditionedWarning, LQRInputError, collect_ill_conditioned
 from .lqr import LQR
 
-__all__ = ["reference", "margin_system", "relative_errors", "contract_errors"]
+__all__ = ["reference", "margin_system", "in_dtype", "relative_errors", "contract_errors"]
 
 
 def reference(lqr, K, dps=50):
@@ -174,7 +174,7 @@ def relative_errors(lqr, K, ref, dtype=torch.float64):
         (``"doubling"`` or ``"schur"``), ``lambda_path`` (``"eigenbasis"`` or
         ``"directions"``) and ``warned`` (whether lqrlib warned).
     """
-    low = LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma)
+    low = in_dtype(lqr, dtype)
     Kl = torch.as_tensor(K).to(dtype)
     with collect_ill_conditioned() as flagged:
         out = _errors_at(low.at(Kl), ref, low)
@@ -186,6 +186,17 @@ def relative_errors(lqr, K, ref, dtype=torch.float64):
     if out["lambda_path"] == "eigenbasis":  # the contraction's own error, for the Hessian
         out["estimate"] = max(out["estimate"], structured.EIG_ERROR_FACTOR * cond_u * torch.finfo(dtype).eps)
     return out
+
+
+def in_dtype(lqr, dtype):
+    """The same problem with its data rounded to ``dtype`` (the problem :func:`relative_errors` evaluates).
+
+    Rebuilt with the rounding fuzz suspended (:func:`lqrlib.fuzz.suspended`):
+    it is a copy of ``lqr``, not new data, so an mpmath reference of it is the
+    reference of what lqrlib evaluates.
+    """
+    with fuzz.suspended():
+        return LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma)
 
 
 def _errors_at(pt, ref, low):
@@ -220,7 +231,7 @@ def contract_errors(lqr, K, ref, dtype=torch.float64):
         ``|Lambda|``); ``plain_grad`` (relative to ``|grad_ref|``); ``condition``;
         ``warned``.
     """
-    low = LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma)
+    low = in_dtype(lqr, dtype)
     Kl = torch.as_tensor(K).to(dtype)
 
     def diff(x, r):

@@ -21,6 +21,7 @@ alone.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 import os
@@ -28,7 +29,7 @@ import os
 import numpy as np
 import torch
 
-__all__ = ["ENV", "ULPS", "SEED", "perturb"]
+__all__ = ["ENV", "ULPS", "SEED", "perturb", "suspended"]
 
 #: The environment variable that switches the fuzz on (an integer seed).
 ENV = "LQRLIB_FUZZ_SEED"
@@ -87,3 +88,26 @@ def perturb(X, tag, symmetric=False):
     eps = torch.finfo(X.dtype).eps
     Z = torch.as_tensor(z, dtype=X.dtype, device=X.device)
     return X * (1 + ULPS * eps * Z)
+
+
+@contextlib.contextmanager
+def suspended():
+    """Inside the block the fuzz is off: for a copy of a problem whose data were perturbed already.
+
+    A problem rebuilt from another one (rounded to float32, say) is the same
+    problem, not new data; perturbing it again would make the copy and its
+    reference disagree.
+
+    Examples
+    --------
+    >>> from lqrlib import fuzz
+    >>> with fuzz.suspended():
+    ...     fuzz.SEED is None
+    True
+    """
+    global SEED
+    seed, SEED = SEED, None
+    try:
+        yield
+    finally:
+        SEED = seed

@@ -199,8 +199,10 @@ def test_slicot_building_is_nearly_quadratic_for_newton():
 
 def test_reference_gains_value_iteration_and_scipy():
     r = protocols.value_iteration_vs_scipy(sizes=(8, 48), max_iter=5000)
-    # n = 8: value iteration meets its test and agrees with scipy; both stabilizing
-    assert r.vi_stopped(0) and r.vi_change[0] <= 1e-14 and r.vi_rho[0] < 1 and r.scipy_rho[0] < 1
+    # n = 8: value iteration converges to rounding level (whether its 1e-14 test is met is rounding's
+    # decision) and agrees with scipy; both stabilizing, far inside the set
+    assert r.vi_finite[0] and r.vi_change[0] < 1e-12 and r.vi_rho[0] < 0.99 and r.scipy_rho[0] < 0.99
+    assert r.vi_stabilizing[0] and r.scipy_stabilizing[0] and r.scipy_raised[0] == ""
     assert r.gain_gap[0] < 1e-10 and r.optimal_gain_error[0] == ""
     lqr = systems.random_system(8, 1, 8)
     assert r.vi_rho[0] == pytest.approx(lqr.discounted_radius(lqr.optimal_gain()), rel=1e-10)

@@ -170,6 +170,17 @@ def gamma_stability(A, gamma):
     -------
     (bool, float)
         The decision and the discounted radius ``rho(sqrt(gamma) A)``.
+
+    Examples
+    --------
+    A closed loop exactly on the boundary, ``sqrt(0.25) * 2 = 1``, is refused:
+
+    >>> import torch
+    >>> from lqrlib.linalg import gamma_stability
+    >>> gamma_stability(torch.tensor([[2.0]], dtype=torch.float64), 0.25)
+    (False, 1.0)
+    >>> gamma_stability(torch.tensor([[1.5]], dtype=torch.float64), 0.25)[0]
+    True
     """
     rho = discounted_radius(A, gamma)
     return rho < 1 - stability_margin(A.shape[-1], A.dtype), rho

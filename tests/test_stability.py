@@ -52,10 +52,9 @@ def test_a_built_point_always_evaluates(system, seed):
         # evaluation may warn (the problem is as ill-conditioned as can be) but never says "not stabilizing"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
-            for name in ("cost", "grad", "hessian"):
-                getattr(pt, name)
-            pt.hvp(torch.ones(lqr.m, lqr.n, dtype=torch.float64))
-            lqr.at(K, backend="kronecker").cost
+            values = [pt.cost, pt.grad, pt.hessian, pt.hvp(torch.ones(lqr.m, lqr.n, dtype=torch.float64)),
+                      lqr.at(K, backend="kronecker").cost]
+        assert all(isinstance(v, torch.Tensor) for v in values)
 
 
 def test_the_decision_is_rho_below_one_minus_the_margin():

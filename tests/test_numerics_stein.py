@@ -159,7 +159,13 @@ class TestIllConditionedWarning:
         """No warning => relative error below 1e-6; a warning whenever the estimate says so."""
         lqr, K = accuracy.margin_system(margin, cond=cond, n=3, m=1, seed=1)
         ref = accuracy.reference(lqr, K, dps=60)
-        errs = accuracy.relative_errors(lqr, K, ref, torch.float64)
+        try:
+            errs = accuracy.relative_errors(lqr, K, ref, torch.float64)
+        except NotStabilizingError:
+            # the eigenvalues of a loop with cond(U) are known to about cond(U) eps: a margin below a
+            # few dozen of that is within rounding of the boundary, where a refusal is honest
+            assert margin < 64 * cond * torch.finfo(torch.float64).eps
+            return
         warned = errs["warned"]
         worst = max(errs[k] for k in ("cost", "grad", "hessian", "hvp"))
         if not warned:

@@ -37,17 +37,23 @@ class TestSlowModeQDoesNotSee:
         errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=60))
         # the Stein condition alone would not warn: 20 cond eps is below the bound ...
         assert 20 * errs["condition"] * 2.2e-16 < warn_rtol(torch.float64)
-        # ... while the gradient error is of order cond^2 eps, far above it: so the warning is needed
-        assert errs["grad"] > 100 * warn_rtol(torch.float64)
+        # ... while the gradient error is of order cond^2 eps, far above it, and above the bound: so the
+        # warning is needed (its size is rounding's: 1e-5 to 8e-2 under the rounding fuzz)
+        assert errs["grad"] > 10 * 20 * errs["condition"] * 2.2e-16
+        assert errs["grad"] > warn_rtol(torch.float64)
         assert errs["warned"]
         assert errs["est_grad"] >= errs["grad"] and errs["est_hessian"] >= errs["hessian"]
 
     def test_singular_noise_too(self):
-        """Sigma0 = Sigma_w = Q as well, delta = 1e-13: an entry of the Hessian has the wrong sign."""
+        """Sigma0 = Sigma_w = Q as well, delta = 1e-13: the Hessian is grossly wrong, and said so.
+
+        How wrong is rounding's business (0.02 to 1 under the rounding fuzz, an entry of the wrong sign
+        on some machines); that it is far outside the contract is not.
+        """
         lqr, K = slow_mode_system(1e-13, singular_sigma=True)
         ref = accuracy.reference(lqr, K, dps=60)
         errs = accuracy.contract_errors(lqr, K, ref)
-        assert errs["hessian"] > 0.1  # grossly wrong ...
+        assert errs["hessian"] > 1e3 * warn_rtol(torch.float64)  # grossly wrong ...
         assert errs["warned"] and errs["est_hessian"] >= errs["hessian"]  # ... and said so
 
     def test_at_lqrlibs_own_optimum(self):

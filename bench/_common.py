@@ -1,17 +1,23 @@
 """Shared helpers for the timing scripts in ``bench/``: the well-posed test
 family, the evaluation gain, machine information and a table printer; the
-median timer and the log-log slope fit are :mod:`lqrlib.harness`'s."""
+median timer and the log-log slope fit are :mod:`harness`'s (book/harness.py)."""
 
 from __future__ import annotations
 
 import os
 import platform
+import sys
 import time
 
 import torch
 
-from lqrlib import systems
-from lqrlib.harness import fit_exponent, median_time
+# the book's measurement tools (book/harness.py) are not part of lqrlib
+_BOOK = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "book")
+if _BOOK not in sys.path:
+    sys.path.insert(0, _BOOK)
+
+from harness import fit_exponent, median_time  # noqa: E402
+from lqrlib import systems  # noqa: E402
 
 __all__ = [
     "FAMILY_DOC",

@@ -44,7 +44,7 @@ from _common import (  # noqa: E402
     well_posed,
 )
 from lqrlib import PolicyPoint, structured, vec  # noqa: E402
-from lqrlib.harness import proc_status_bytes  # noqa: E402
+from harness import proc_status_bytes  # noqa: E402
 from lqrlib.riccati import riccati_gain  # noqa: E402
 
 # The reconstruction's reported times of one exact Hessian (kronecker), n = 8..48.

@@ -16,9 +16,10 @@ Prints
      extrapolated linearly to 10^6 (said so in the output), and their ratio.
 Timings are medians of a few repeats on a shared machine: compare the ratios.
   3. (--verdict) rollouts to relative cost errors 1e-2 and 1e-4 of every learner of
-     lqrlib.sampling.LEARNERS on the three verdict systems, 10 seeds (median, worst seed,
+     book/sample_efficiency.py's LEARNERS on the three verdict systems, 10 seeds (median, worst seed,
      median over nominal control's median), whether every iterate of every seed was
-     stabilizing, and Recht's anchor (10 seeds). The chapter runs a smaller version.
+     stabilizing, and Recht's anchor (book/recht_anchor.py, 10 seeds). The chapter runs a
+     smaller version.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import time
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 _ROOT = os.path.dirname(_HERE)
-for _p in (_ROOT, _HERE):
+_BOOK = os.path.join(_ROOT, "book")  # the book's protocol modules (sample_efficiency, recht_anchor)
+for _p in (_ROOT, _BOOK, _HERE):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
@@ -38,6 +40,8 @@ import numpy as np
 import torch
 from _common import median_time
 
+import recht_anchor
+import sample_efficiency
 from lqrlib import sampling, systems
 
 HORIZON = 20
@@ -126,8 +130,8 @@ def _fmt(x):
 def verdict(seeds=10):
     print(f"\n3. verdict: rollouts (horizon 60) to a relative cost error, {seeds} seeds; median / worst seed; "
           "ratio = median over nominal's median")
-    out = sampling.run_verdict(seeds=seeds)
-    rows = sampling.verdict(out, (1e-2, 1e-4))
+    out = sample_efficiency.run_verdict(seeds=seeds)
+    rows = sample_efficiency.verdict(out, (1e-2, 1e-4))
     print(f"{'system':<34} {'learner':<20} {'1e-2 med':>8} {'worst':>7} {'ratio':>6} {'1e-4 med':>8} {'worst':>7}"
           f" {'ratio':>6}  stabilizing")
     for r in rows:
@@ -139,7 +143,7 @@ def verdict(seeds=10):
               f" {cells[4]:>7} {cells[5]:>6}  {'10/10' if r['stabilizing'] else 'no'}")
     for name, res in out.items():
         print(f"   {name}: zeroth-order steps tuned on other seeds: {res.settings['zo_steps']}")
-    a = sampling.recht_anchor(seeds=seeds)
+    a = recht_anchor.recht_anchor(seeds=seeds)
     print(f"\n   Recht's anchor ({seeds} seeds, undiscounted, horizon 10, x0 = (-1, 0), noise 1e-2 randn):")
     e1 = a.median_error_at("nominal", 1)
     print(f"   nominal control from 1 open-loop rollout: median relative error {e1:.2e}")

@@ -33,14 +33,14 @@ for _p in (_ROOT, _HERE):
 
 import numpy as np
 import torch
-from _common import machine_info, table
+from _common import machine_info, table  # (also puts book/ on sys.path)
 
+from baselines import minimize  # the book's scipy baselines (book/baselines.py)
 from lqrlib import systems
 from lqrlib.policies import (
     OutputFeedback,
     SparsityPattern,
     classical_iteration,
-    minimize,
     run,
 )
 

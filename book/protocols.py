@@ -5,12 +5,13 @@ directory being ``book/``), the tests and ``bench/`` call these and plot or
 tabulate the results. Each is named after what it does; the defaults are
 the protocols of the paper and of the published reconstruction (defined in
 the book's introduction), stated in each docstring. The reusable pieces
-(starts, rule comparisons, timers) are in :mod:`lqrlib.harness`.
+(starts, rule comparisons, timers) are in ``book/harness.py``.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ import torch
 from lqrlib import BACKENDS, PolicyPoint, fuzz, systems
 from lqrlib._validation import check_positive_float, check_positive_int
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
-from lqrlib.harness import (
+from harness import (
     compare_rules,
     draw_starts,
     fit_exponent,
@@ -537,8 +538,9 @@ def reference_solvers(lqr, tol=1e-8, repeats=5):
 
 _MEMORY_CHILD = r"""
 import sys, torch
+sys.path.insert(0, sys.argv[5])  # book/, for the book's harness
 from lqrlib import PolicyPoint, systems
-from lqrlib.harness import peak_memory_of
+from harness import peak_memory_of
 n, m, backend, seed = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 lqr = systems.stable_random_system(n, m, seed)
 K = torch.zeros(m, n, dtype=torch.float64)
@@ -551,9 +553,10 @@ def hessian_peak_memory(n, m=1, backend="structured", seed=0):
 
     The child builds ``stable_random_system(n, m, seed)`` and assembles the
     Hessian at ``K = 0`` (stabilizing for that family) under
-    :func:`lqrlib.harness.peak_memory_of`. Linux only.
+    :func:`harness.peak_memory_of`. Linux only.
     """
-    out = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(n), str(m), backend, str(seed)],
+    book = os.path.dirname(os.path.abspath(__file__))
+    out = subprocess.run([sys.executable, "-c", _MEMORY_CHILD, str(n), str(m), backend, str(seed), book],
                          capture_output=True, text=True, check=True)
     return int(out.stdout.strip().splitlines()[-1])
 

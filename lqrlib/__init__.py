@@ -3,7 +3,8 @@
 Closed forms of the policy gradient, the Gauss-Newton matrix and the exact
 Hessian of Valaei, Bahari Kordabad and Soudjani (2026), in two
 implementations (the paper's Kronecker forms and O(n^3) structured solves),
-with the optimizers, test systems and a harness for comparing them.
+with the optimizers and test systems. The book's protocols, comparison
+harness, timers and figure grids live with the book (``book/``), not here.
 
 "The reconstruction", in docstrings, is the published reconstruction of the
 paper's experiments: a re-checking article whose protocols (seeds, step

@@ -272,9 +272,9 @@ class LQR:
         """
         return self.at(K, backend).hvp(V)
 
-    def optimal_gain(self, solver="riccati", **kwargs):
-        """The optimal gain K* (see :func:`lqrlib.riccati.optimal_gain`)."""
-        return optimal_gain(self, solver=solver, **kwargs)
+    def optimal_gain(self, solver="riccati", return_value_matrix=False, rtol=None, max_iter=5000):
+        """The optimal gain K* (see :func:`lqrlib.riccati.optimal_gain`; unknown keywords raise ``TypeError``)."""
+        return optimal_gain(self, solver=solver, return_value_matrix=return_value_matrix, rtol=rtol, max_iter=max_iter)
 
 
 class PolicyPoint:

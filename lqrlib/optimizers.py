@@ -57,6 +57,7 @@ __all__ = [
     "damped_solve",
     "hewer_update",
     "armijo_step",
+    "truncated_cg",
     "run",
 ]
 
@@ -214,32 +215,52 @@ def damped_solve(H, g, damping="diagonal"):
     raise LQRInputError("diagonal damping did not make the Hessian positive definite in 200 doublings")
 
 
-def _newton_cg(pt, g, max_iter=None):
-    """Truncated conjugate gradients on ``Hess d = -g`` with Hessian-vector products.
+def truncated_cg(hvp, g, max_iter):
+    """Truncated conjugate gradients on ``Hess d = -g`` with Hessian-vector products (lqrlib's one CG).
 
-    Stops at a relative residual ``min(0.5, sqrt|g|) |g|`` (Nocedal & Wright,
-    Alg. 7.1); on negative curvature returns the iterate so far (or ``-g`` at
-    the first step), which is a descent direction.
+    Stops at a relative residual ``min(0.5, sqrt|g|) |g|`` (Nocedal & Wright
+    2006, Alg. 7.1) or after ``max_iter`` products; on negative curvature
+    returns the iterate so far (``-g`` at the first step), a descent
+    direction either way. Serves Newton-CG in K (:func:`solve_direction`) and
+    in theta (:func:`lqrlib.policies.run`).
 
-    Returns ``(d, negative_curvature)``.
+    Parameters
+    ----------
+    hvp : callable
+        ``v -> Hess v`` for vectors shaped like ``g``.
+    g : torch.Tensor
+        The gradient (a vector).
+    max_iter : int
+        Most Hessian-vector products.
+
+    Returns
+    -------
+    (torch.Tensor, int, bool)
+        The direction, the products used, and whether negative curvature was met.
+
+    Examples
+    --------
+    >>> import torch
+    >>> H = 2 * torch.eye(2, dtype=torch.float64)  # one product solves it exactly
+    >>> d, used, negative = truncated_cg(lambda v: H @ v, torch.tensor([2.0, 4.0], dtype=torch.float64), 2)
+    >>> d.tolist(), used, negative
+    ([-1.0, -2.0], 1, False)
     """
-    eta = min(0.5, math.sqrt(float(g.norm()))) * float(g.norm())
-    d = torch.zeros_like(g)
-    r, p = g.clone(), -g
-    max_iter = max_iter or g.numel()
-    for _ in range(max_iter):
-        Hp = pt.hvp(p)
+    gn = float(g.norm())
+    eta = min(0.5, math.sqrt(gn)) * gn
+    d, r, p = torch.zeros_like(g), g.clone(), -g
+    for k in range(max_iter):
+        Hp = hvp(p)
         curv = float(p @ Hp)
         if curv <= 0:
-            return (-g if not bool(d.any()) else d), True
+            return (-g if k == 0 else d), k + 1, True
         alpha = float(r @ r) / curv
         d = d + alpha * p
         r_new = r + alpha * Hp
         if float(r_new.norm()) <= eta:
-            return d, False
-        beta = float(r_new @ r_new) / float(r @ r)
-        p, r = -r_new + beta * p, r_new
-    return d, False
+            return d, k + 1, False
+        p, r = -r_new + (float(r_new @ r_new) / float(r @ r)) * p, r_new
+    return d, max_iter, False
 
 
 @dataclass(frozen=True)
@@ -281,7 +302,7 @@ def solve_direction(pt, rule, damping="diagonal"):
         d, delta = damped_solve(pt.hessian, pt.grad, damping)
         return Direction(unvec(d, s.m, s.n), damping=delta)
     if rule == "newton_cg":
-        d, negative = _newton_cg(pt, pt.grad)
+        d, _, negative = truncated_cg(pt.hvp, pt.grad, pt.grad.numel())
         return Direction(unvec(d, s.m, s.n), negative_curvature=negative)
     raise LQRInputError(f"rule must be one of {RULES}, got {rule!r}")
 

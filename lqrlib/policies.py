@@ -43,13 +43,11 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 import torch
 
 from ._validation import (
@@ -59,7 +57,6 @@ from ._validation import (
     check_positive_int,
 )
 from .errors import (
-    IllConditionedWarning,
     LQRInputError,
     NoStabilizingGainError,
     NotStabilizingError,
@@ -67,11 +64,10 @@ from .errors import (
 )
 from .linalg import unvec, vec
 from .lqr import LQR
-from .optimizers import Armijo, armijo_step, damped_solve
+from .optimizers import Armijo, armijo_step, damped_solve, truncated_cg
 
 __all__ = [
     "POLICY_RULES",
-    "Landscape",
     "LinearPolicy",
     "OutputFeedback",
     "PolicyAt",
@@ -81,8 +77,6 @@ __all__ = [
     "classical_iteration",
     "classical_update",
     "fixed_modes",
-    "landscape",
-    "minimize",
     "relative_gradient",
     "run",
 ]
@@ -491,30 +485,6 @@ class PolicyHistory:
         )
 
 
-def _truncated_cg(hvp, g, max_iter):
-    """Conjugate gradients on ``Hess d = -g`` (Nocedal & Wright 2006, Alg. 7.1).
-
-    Forcing term ``min(0.5, sqrt|g|) |g|``; on negative curvature returns the
-    iterate so far (``-g`` at the first step), a descent direction either way.
-    Returns ``(d, hvps)``.
-    """
-    gn = float(g.norm())
-    eta = min(0.5, math.sqrt(gn)) * gn
-    d, r, p = torch.zeros_like(g), g.clone(), -g
-    for k in range(max_iter):
-        Hp = hvp(p)
-        curv = float(p @ Hp)
-        if curv <= 0:
-            return (-g if k == 0 else d), k + 1
-        alpha = float(r @ r) / curv
-        d = d + alpha * p
-        r_new = r + alpha * Hp
-        if float(r_new.norm()) <= eta:
-            return d, k + 1
-        p, r = -r_new + (float(r_new @ r_new) / float(r @ r)) * p, r_new
-    return d, max_iter
-
-
 def _better_unit_step(lqr, policy, pt, d_newton, d_gn, c):
     """Of the unit Newton and Gauss-Newton steps, the one with the lower cost that passes Armijo.
 
@@ -656,7 +626,7 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
             d, delta = damped_solve(pt.hessian, pt.grad, damping)
             deltas.append(delta)
         elif rule == "newton_cg":
-            d, used = _truncated_cg(pt.hvp, pt.grad, 2 * policy.p)
+            d, used, _ = truncated_cg(pt.hvp, pt.grad, 2 * policy.p)
             hvps += used
         else:
             d, delta = damped_solve(pt.hessian, pt.grad, damping)
@@ -739,162 +709,3 @@ def classical_iteration(lqr, policy, theta0, grad_tol=1e-8, max_iter=100):
         grad_norm=np.array(rec["grad"]), step=np.r_[np.ones(n - 1), math.nan], evaluations=np.array(rec["evals"]),
         time=np.array(rec["time"]), converged=converged, reason=reason,
     )
-
-
-_SCIPY_METHODS = ("BFGS", "trust-ncg", "Newton-CG", "L-BFGS-B")
-
-
-def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
-    """``scipy.optimize.minimize`` in ``theta`` on lqrlib's cost, gradient and Hessian-vector products.
-
-    The objective returns ``J`` and ``grad_theta J`` from one evaluation
-    (``jac=True``), and ``+inf`` outside the gamma-stabilizing set (the usual
-    barrier: line searches and trust regions then shrink). ``hessp`` is
-    :meth:`PolicyAt.hvp` for the methods that take it. The stopping test is
-    the one of :func:`run` (:func:`relative_gradient` ``<= grad_tol``), applied
-    in the callback (which stops scipy by ``StopIteration``); scipy's own
-    ``gtol`` is set out of reach, so scipy stops earlier only by its own
-    failure tests (e.g. a line search that finds no decrease).
-
-    Returns
-    -------
-    PolicyHistory
-        One entry per scipy iteration (from its callback); ``extra["result"]``
-        is the ``OptimizeResult``, ``evaluations`` counts objective calls.
-    """
-    if method not in _SCIPY_METHODS:
-        raise LQRInputError(f"method must be one of {_SCIPY_METHODS}, got {method!r}")
-    grad_tol, max_iter = _check_common(grad_tol, max_iter)
-    t0 = time.perf_counter()
-    pt0 = _start(lqr, policy, theta0)
-    g0 = float(pt0.grad.norm())
-    done = {"converged": relative_gradient(pt0) <= grad_tol}
-    cache = {}
-    count = {"f": 0, "hvp": 0}
-
-    def point(x):
-        key = x.tobytes()
-        if key not in cache:
-            cache.clear()
-            cache[key] = _at_or_none(policy, lqr, torch.as_tensor(x, dtype=lqr.dtype, device=lqr.device))
-        return cache[key]
-
-    def fun(x):
-        count["f"] += 1
-        p = point(x)
-        if p is None:
-            return math.inf, np.zeros_like(x)
-        return float(p.cost), _np(p.grad)
-
-    def hessp(x, v):
-        count["hvp"] += 1
-        return _np(point(x).hvp(torch.as_tensor(v, dtype=lqr.dtype, device=lqr.device)))
-
-    rec = {"theta": [_np(pt0.theta)], "cost": [float(pt0.cost)], "grad": [g0], "evals": [1], "time": [time.perf_counter() - t0]}
-
-    def callback(x, *args):
-        p = point(x)
-        rec["theta"].append(x.copy())
-        rec["cost"].append(float(p.cost))
-        rec["grad"].append(float(p.grad.norm()))
-        rec["evals"].append(count["f"])
-        rec["time"].append(time.perf_counter() - t0)
-        if relative_gradient(p) <= grad_tol:
-            done["converged"] = True
-            raise StopIteration
-
-    options = {"maxiter": max_iter, "gtol": 1e-300}
-    if method == "BFGS":
-        options["norm"] = 2
-    if method == "Newton-CG":
-        options = {"maxiter": max_iter, "xtol": 1e-30}
-    kwargs = {"hessp": hessp} if method in ("trust-ncg", "Newton-CG") else {}
-    if done["converged"]:
-        options["maxiter"] = 0
-    with np.errstate(invalid="ignore", over="ignore"):
-        res = scipy.optimize.minimize(fun, _np(pt0.theta), jac=True, method=method, callback=callback,
-                                      options=options, **kwargs)
-    if not np.array_equal(rec["theta"][-1], res.x) and point(res.x) is not None:
-        try:
-            callback(res.x)
-        except StopIteration:
-            pass
-    gn = np.array(rec["grad"])
-    converged = bool(done["converged"])
-    return PolicyHistory(
-        rule=method, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=gn,
-        step=np.full(len(gn), math.nan), evaluations=np.array(rec["evals"]), time=np.array(rec["time"]),
-        converged=converged, reason=f"relative gradient <= {grad_tol:g}" if converged else str(res.message),
-        extra={"result": res, "hvps": count["hvp"]},
-    )
-
-
-# ---------------------------------------------------------------------------
-# two-parameter landscapes
-# ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Landscape:
-    """A two-parameter policy class on a grid (see :func:`landscape`).
-
-    Arrays have shape ``(len(t2), len(t1))`` (row ``i`` is ``t2[i]``), NaN
-    where ``K(theta)`` is not gamma-stabilizing; eigenvalues ascending in a
-    trailing axis of length 2.
-    """
-
-    t1: np.ndarray
-    t2: np.ndarray
-    spectral_radius: np.ndarray
-    stabilizing: np.ndarray
-    cost: np.ndarray
-    hessian_eigenvalues: np.ndarray
-    gauss_newton_eigenvalues: np.ndarray
-    grad: np.ndarray
-
-    @property
-    def indefinite(self):
-        """Stabilizing grid points where the exact Hessian in theta has a negative eigenvalue."""
-        with np.errstate(invalid="ignore"):
-            return self.stabilizing & (self.hessian_eigenvalues[..., 0] < 0)
-
-
-def landscape(lqr, policy, t1, t2):
-    """Cost and curvature of a two-parameter class (``policy.p == 2``) on the grid ``t1 x t2``.
-
-    The pattern of :func:`lqrlib.atlas.curvature_atlas`, in ``theta``: each
-    grid point is evaluated by :meth:`LinearPolicy.at`, whose stability
-    decision (:func:`lqrlib.linalg.gamma_stability`) marks the cell, so
-    ``stabilizing`` is ``spectral_radius < 1 - 4 n eps`` cell by cell.
-    """
-    policy.check(lqr)
-    if policy.p != 2:
-        raise LQRInputError(f"landscape needs a class with two parameters, got p = {policy.p}")
-    axes = []
-    for name, t in (("t1", t1), ("t2", t2)):
-        a = np.asarray(t, dtype=float)
-        if a.ndim != 1 or a.size < 2 or not np.all(np.isfinite(a)) or not np.all(np.diff(a) > 0):
-            raise LQRInputError(f"{name} must be a finite, strictly increasing 1-D array of length >= 2")
-        axes.append(a)
-    T1, T2 = np.meshgrid(*axes)
-    theta = torch.as_tensor(np.stack([T1.ravel(), T2.ravel()], 1), dtype=lqr.dtype, device=lqr.device)
-    N = T1.size
-    rho, cost = np.full(N, np.nan), np.full(N, np.nan)
-    eh, eg, gr = np.full((N, 2), np.nan), np.full((N, 2), np.nan), np.full((N, 2), np.nan)
-    stab = np.zeros(N, dtype=bool)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IllConditionedWarning)
-        for i in range(N):
-            pt = _at_or_none(policy, lqr, theta[i])
-            if pt is None:
-                rho[i] = lqr.discounted_radius(policy.gain(theta[i]))
-                continue
-            stab[i], rho[i] = True, pt.point.discounted_radius
-            cost[i] = float(pt.cost)
-            eh[i] = torch.linalg.eigvalsh(pt.hessian).cpu().numpy()
-            eg[i] = torch.linalg.eigvalsh(pt.gauss_newton).cpu().numpy()
-            gr[i] = _np(pt.grad)
-    sh = T1.shape
-    return Landscape(t1=axes[0], t2=axes[1], spectral_radius=rho.reshape(sh), stabilizing=stab.reshape(sh),
-                     cost=cost.reshape(sh), hessian_eigenvalues=eh.reshape(sh + (2,)),
-                     gauss_newton_eigenvalues=eg.reshape(sh + (2,)), grad=gr.reshape(sh + (2,)))

@@ -78,6 +78,27 @@ def _pbh_tol(n, dtype):
     return 100 * n * torch.finfo(dtype).eps
 
 
+def _pbh_modes(A, B, tol, dtype):
+    """The PBH test, once: modes ``|lam| >= 1`` of ``A`` where the scaled ``[lam I - A, B]`` has rank < n.
+
+    Both blocks are normalized (``(lam I - A) / |A|_2``, ``B / |B|_2``) and
+    the rank is judged by the smallest singular value against ``tol``.
+    Returns ``[(lam, sigma_min), ...]``.
+    """
+    n = A.shape[0]
+    a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
+    b_scale = np.linalg.norm(B, 2)
+    Bn = (B if b_scale == 0 else B / b_scale).astype(complex)
+    edge = 1 - 10 * torch.finfo(dtype).eps  # |lam| = 1 within the eigenvalue's rounding
+    bad = []
+    for lam in np.linalg.eigvals(A):
+        if abs(lam) >= edge:
+            s = np.linalg.svd(np.hstack([(lam * np.eye(n) - A) / a_scale, Bn]), compute_uv=False)
+            if s[-1] <= tol:
+                bad.append((complex(lam), float(s[-1])))
+    return bad
+
+
 def uncontrollable_modes(lqr, tol=None):
     """Eigenvalues of ``sqrt(gamma) A`` with ``|lam| >= 1`` that no gain can move.
 
@@ -95,25 +116,9 @@ def uncontrollable_modes(lqr, tol=None):
     list of (complex, float)
         ``(lam, sigma_min)`` per uncontrollable mode on or outside the unit circle.
     """
-    n = lqr.n
     tol_given = tol
-    tol = _pbh_tol(n, lqr.dtype) if tol is None else check_positive_float(tol, "tol")
-    A = np.sqrt(lqr.gamma) * _np(lqr.A)
-    B = _np(lqr.B)
-    a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
-    b_scale = np.linalg.norm(B, 2)
-    if b_scale == 0:
-        Bn = B.astype(complex)
-    else:
-        Bn = (B / b_scale).astype(complex)
-    edge = 1 - 10 * torch.finfo(lqr.dtype).eps  # |lam| = 1 within the eigenvalue's rounding
-    bad = []
-    for lam in np.linalg.eigvals(A):
-        if abs(lam) >= edge:
-            M = np.hstack([(lam * np.eye(n) - A) / a_scale, Bn])
-            s = np.linalg.svd(M, compute_uv=False)
-            if s[-1] <= tol:
-                bad.append((complex(lam), float(s[-1])))
+    tol = _pbh_tol(lqr.n, lqr.dtype) if tol is None else check_positive_float(tol, "tol")
+    bad = _pbh_modes(np.sqrt(lqr.gamma) * _np(lqr.A), _np(lqr.B), tol, lqr.dtype)
     if bad and tol_given is None and _scaled_pair_controllable(lqr):  # issue 16 hook (case 5)
         return []
     return bad
@@ -153,17 +158,7 @@ def _scaled_pair_controllable(lqr):
         return False
     A = np.sqrt(lqr.gamma) * (_np(lqr.A) * t[None, :] / t[:, None])
     B = _np(lqr.B) / t[:, None]
-    n = lqr.n
-    a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
-    Bn = (B / np.linalg.norm(B, 2)).astype(complex)
-    edge = 1 - 10 * torch.finfo(lqr.dtype).eps
-    tol = _pbh_tol(n, lqr.dtype)
-    for lam in np.linalg.eigvals(A):
-        if abs(lam) >= edge:
-            M = np.hstack([(lam * np.eye(n) - A) / a_scale, Bn])
-            if np.linalg.svd(M, compute_uv=False)[-1] <= tol:
-                return False
-    return True
+    return not _pbh_modes(A, B, _pbh_tol(lqr.n, lqr.dtype), lqr.dtype)
 
 
 def _undetectable_unit_modes(lqr):
@@ -414,7 +409,7 @@ def riccati_map_iterates(lqr, rtol, max_iter):
     return P, it, change, True
 
 
-def optimal_gain(lqr, solver="riccati", return_value_matrix=False, **kwargs):
+def optimal_gain(lqr, solver="riccati", return_value_matrix=False, rtol=None, max_iter=5000):
     """The optimal gain ``K*`` (m x n) of the discounted LQR.
 
     Parameters
@@ -427,9 +422,12 @@ def optimal_gain(lqr, solver="riccati", return_value_matrix=False, **kwargs):
         then checked by its scale-relative residual (:func:`riccati_residual`
         below :func:`residual_tolerance`) and by the stability of its gain;
         ``"value_iteration"``: the reconstruction's reference,
-        :func:`value_iteration` (``kwargs`` go there).
+        :func:`value_iteration`.
     return_value_matrix : bool
         Also return the Riccati solution ``P*``.
+    rtol, max_iter : optional
+        Stopping test and iteration cap of ``solver="value_iteration"``
+        (see :func:`value_iteration`); unused by the Riccati solver.
 
     Raises
     ------
@@ -455,7 +453,7 @@ def optimal_gain(lqr, solver="riccati", return_value_matrix=False, **kwargs):
             )
         _check_stabilizing_solution(lqr, P, "solve_discrete_are")
     elif solver == "value_iteration":
-        P = value_iteration(lqr, **kwargs)
+        P = value_iteration(lqr, rtol=rtol, max_iter=max_iter)
     else:
         raise LQRInputError(f"solver must be 'riccati' or 'value_iteration', got {solver!r}")
     K = riccati_gain(lqr, P)

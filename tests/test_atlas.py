@@ -1,4 +1,4 @@
-"""The curvature atlas (lqrlib.atlas): grid values against the closed forms,
+"""The curvature atlas (book/atlas.py): grid values against the closed forms,
 autograd and the definitions of the stabilizing set and the directions."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import torch
 
 from conftest import make_lqr, rel_err
 from lqrlib import IllConditionedWarning, LQRInputError, systems, unvec
-from lqrlib.atlas import CurvatureAtlas, curvature_atlas
+from atlas import CurvatureAtlas, curvature_atlas
 
 K1 = np.linspace(-60, 1760, 40)
 K2 = np.linspace(-6, 88, 24)

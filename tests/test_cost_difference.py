@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import LQRInputError, NotStabilizingError, harness, optimizers, systems
+import harness
+from lqrlib import LQRInputError, NotStabilizingError, optimizers, systems
 from lqrlib.linalg import vec
 
 CASES = [(3, 2, 1), (5, 1, 4), (6, 3, 7), (8, 3, 11)]

@@ -7,7 +7,7 @@ import importlib
 
 import pytest
 
-MODULES = ["lqrlib.lqr", "lqrlib.optimizers", "lqrlib.harness", "lqrlib.linalg", "lqrlib.fuzz"]
+MODULES = ["lqrlib.lqr", "lqrlib.optimizers", "lqrlib.linalg", "lqrlib.fuzz"]
 
 
 @pytest.mark.parametrize("name", MODULES)

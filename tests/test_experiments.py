@@ -1,4 +1,4 @@
-"""The book's protocols (book/protocols.py) and lqrlib.harness run end to end and return what they promise."""
+"""The book's protocols (book/protocols.py) and book/harness.py run end to end and return what they promise."""
 
 import math
 
@@ -8,7 +8,8 @@ import torch
 
 import protocols
 
-from lqrlib import harness, systems
+import harness
+from lqrlib import systems
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from lqrlib.optimizers import hewer_update
 

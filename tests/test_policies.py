@@ -12,6 +12,8 @@ from lqrlib import (
     NotStabilizingError,
     systems,
 )
+from atlas import curvature_atlas  # the book's one gain grid (book/atlas.py)
+from baselines import minimize  # the book's scipy baselines (book/baselines.py)
 from lqrlib.linalg import vec
 from lqrlib.policies import (
     LinearPolicy,
@@ -21,8 +23,6 @@ from lqrlib.policies import (
     classical_iteration,
     classical_update,
     fixed_modes,
-    landscape,
-    minimize,
     relative_gradient,
     run,
 )
@@ -203,11 +203,11 @@ def test_scipy_baselines_reach_the_newton_point(plant):
         assert np.all(np.diff(h.cost) <= 1e-12 * abs(h.cost[0]))  # Armijo: monotone up to rounding
 
 
-def test_landscape_marks_the_stabilizing_set_and_indefinite_points():
+def test_grid_of_a_policy_class_marks_the_stabilizing_set_and_indefinite_points():
     lqr, C = systems.output_feedback_example()
     pol = OutputFeedback(C, 1)
     t = np.linspace(-2, 2, 21)
-    L = landscape(lqr, pol, t, t)
+    L = curvature_atlas(lqr, t, t, pol)
     assert L.stabilizing.any() and not L.stabilizing.all()
     assert np.all(np.isfinite(L.cost[L.stabilizing])) and np.all(np.isnan(L.cost[~L.stabilizing]))
     assert np.all(L.gauss_newton_eigenvalues[L.stabilizing][:, 0] > 0)  # Gauss-Newton is always PD
@@ -218,19 +218,19 @@ def test_landscape_marks_the_stabilizing_set_and_indefinite_points():
     for i, j in np.ndindex(T1.shape):
         theta = torch.tensor([T1[i, j], T2[i, j]], dtype=torch.float64)
         assert L.stabilizing[i, j] == lqr.is_stabilizing(pol.gain(theta))
-    away = np.abs(L.spectral_radius - 1) > 1e-10
-    np.testing.assert_array_equal(L.stabilizing[away], L.spectral_radius[away] < 1)
+    away = np.abs(L.discounted_radius - 1) > 1e-10
+    np.testing.assert_array_equal(L.stabilizing[away], L.discounted_radius[away] < 1)
 
 
 @pytest.mark.exact("theta = (0.4, 0.2) is exactly on the boundary: (z - 3/4)(z^2 - 3z/20 + 5/4), |z|^2 = 1/gamma")
-def test_landscape_through_a_boundary_point_marks_it_once():
+def test_grid_through_a_boundary_point_marks_it_once():
     # on the boundary the computed radius lands within ulps of 1, either side, by machine (issue 24):
     # the cell is marked by the one decision and a marked cell is evaluated, never raised from
     lqr, C = systems.output_feedback_example()
     pol = OutputFeedback(C, 1)
     t = np.linspace(-2, 2, 21)  # the grid of the test above: t[12] = 0.4 + 4e-16, t[11] = 0.2 + 2e-16
-    L = landscape(lqr, pol, t[11:14], t[10:13])
-    assert abs(L.spectral_radius[1, 1] - 1) < 1e-12
+    L = curvature_atlas(lqr, t[11:14], t[10:13], pol)
+    assert abs(L.discounted_radius[1, 1] - 1) < 1e-12
     boundary = pol.gain(torch.tensor([t[12], t[11]], dtype=torch.float64))
     assert L.stabilizing[1, 1] == lqr.is_stabilizing(boundary)
     assert np.all(np.isfinite(L.cost[L.stabilizing]))
@@ -300,7 +300,7 @@ def test_bad_input(plant):
     with pytest.raises(LQRInputError, match="method must be one of"):
         minimize(plant, pol, torch.zeros(4), "Nelder-Mead")
     with pytest.raises(LQRInputError, match="two parameters"):
-        landscape(plant, pol, [0.0, 1.0], [0.0, 1.0])
+        curvature_atlas(plant, [0.0, 1.0], [0.0, 1.0], pol)
     with pytest.raises(NotStabilizingError, match="F C is not gamma-stabilizing"):
         classical_update(plant, np.eye(4)[:2], 1e3 * np.ones((2, 2)))
     with pytest.raises(LQRInputError, match="actuator_floor is not accepted"):

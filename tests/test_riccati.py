@@ -13,7 +13,8 @@ import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
 from lqrlib import BACKENDS, LQR
-from lqrlib.riccati import is_stabilizable, riccati_gain, riccati_residual, riccati_solution, value_iteration
+from lqrlib import systems
+from lqrlib.riccati import is_stabilizable, optimal_gain, riccati_gain, riccati_residual, riccati_solution, value_iteration
 
 # Every pair of levels of (n, m, gamma, rho) appears in some case (an L9
 # orthogonal array, rho's third column level folded onto its first): 9 cases
@@ -130,3 +131,11 @@ def test_is_stabilizable():
     K = ok.optimal_gain()
     assert ok.is_stabilizing(K)
     assert rel_err(riccati_solution(ok), ok.value_matrix(K)) < 1e-10
+
+
+def test_optimal_gain_refuses_unknown_keywords():
+    lqr = systems.pendulum()
+    with pytest.raises(TypeError, match="typo_kwarg"):
+        lqr.optimal_gain(typo_kwarg=5)
+    with pytest.raises(TypeError, match="typo_kwarg"):
+        optimal_gain(lqr, solver="value_iteration", typo_kwarg=5)

@@ -22,7 +22,8 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import harness, optimizers, systems
+import harness
+from lqrlib import optimizers, systems
 
 FULL = os.environ.get("LQR_ROBUST_FULL") == "1"
 THREADS = (1, 2)

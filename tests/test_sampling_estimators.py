@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import torch
 
+import sample_efficiency as SE  # the book's protocol module (book/ is on sys.path, tests/conftest.py)
 from lqrlib import LQR, LQRInputError, NotStabilizingError, systems
 from lqrlib import sampling as S
 from lqrlib.linalg import vec
@@ -296,7 +297,7 @@ def test_bad_input_raises(di, K_di):
     with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
         S.truncation_bias(di, unstable, 5)
     with pytest.raises(LQRInputError, match="learners must be"):
-        S.sample_efficiency(di, K_di, learners=("adam",))
+        SE.sample_efficiency(di, K_di, learners=("adam",))
 
 
 def test_mean_return_with_correlated_noise(random_lqr, stabilizing_gain):

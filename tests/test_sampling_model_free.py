@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 import torch
 
+import sample_efficiency as SE  # the book's protocol module (book/ is on sys.path, tests/conftest.py)
 from lqrlib import LQRInputError, systems
 from lqrlib import sampling as S
 from lqrlib.linalg import unvec
@@ -105,8 +106,8 @@ def test_every_estimator_runs_on_transitions_alone(di):
 def test_every_learner_runs_on_transitions_alone(di, learner):
     env = RaisingEnvironment(di)
     K0 = torch.tensor([[0.1, 0.5]], dtype=torch.float64)
-    res = S.sample_efficiency(di, K0, seeds=2, horizon=20, max_rollouts=24, learners=(learner,), environment=env,
-                              directions=4, zo_step=1e-3)
+    res = SE.sample_efficiency(di, K0, seeds=2, horizon=20, max_rollouts=24, learners=(learner,), environment=env,
+                               directions=4, zo_step=1e-3)
     assert all(len(r) >= 2 for r in res.traces[learner].rollouts)
 
 
@@ -139,8 +140,8 @@ def test_model_free_hessian_and_newton_direction_converge_at_root_n(di, random_l
     assert float(torch.linalg.eigvalsh(lqr.hessian(K))[0]) > 0  # so the Newton direction exists
     eh, ed = _hessian_errors(lqr, K, explore=1.0, horizon=20)
     pt = lqr.at(K)
-    slope_h = S.fit_slope(SIZES, eh)
-    slope_d = S.fit_slope(SIZES, ed)
+    slope_h = SE.fit_slope(SIZES, eh)
+    slope_d = SE.fit_slope(SIZES, ed)
     assert -0.8 <= slope_h <= -0.3, slope_h
     assert -0.8 <= slope_d <= -0.3, slope_d
     if system == "double_integrator":  # Lambda is large here (Gauss-Newton is off by 0.6)

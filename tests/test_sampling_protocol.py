@@ -1,4 +1,8 @@
-"""The sample-efficiency protocol, the verdict rows, step tuning and Recht's anchor (tiny budgets)."""
+"""The book's sample-efficiency protocol, the verdict rows, step tuning and Recht's anchor (tiny budgets).
+
+The protocol modules live in book/ (``sample_efficiency.py``, ``recht_anchor.py``),
+not in lqrlib; tests/conftest.py puts book/ on ``sys.path``.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
+import recht_anchor as anchor
+import sample_efficiency as SE
 from lqrlib import LQRInputError, systems
-from lqrlib import sampling as S
-from lqrlib.sampling import anchor
 
 
 @pytest.fixture(scope="module")
@@ -23,12 +27,12 @@ K0 = torch.tensor([[0.1, 0.5]], dtype=torch.float64)
 
 @pytest.fixture(scope="module")
 def tiny(di):
-    return S.sample_efficiency(di, K0, seeds=2, horizon=20, max_rollouts=64, directions=4, zo_step=1e-3)
+    return SE.sample_efficiency(di, K0, seeds=2, horizon=20, max_rollouts=64, directions=4, zo_step=1e-3)
 
 
 def test_sample_efficiency_protocol_tiny(di, tiny):
     res = tiny
-    assert tuple(res.traces) == S.LEARNERS
+    assert tuple(res.traces) == SE.LEARNERS
     assert res.start_error == pytest.approx(float((di.cost(K0) - res.J_star) / res.J_star))
     budgets = [1, 8, 64]
     for tr in res.traces.values():
@@ -56,44 +60,74 @@ def test_nominal_gets_exactly_the_reuse_learners_rollouts(tiny):
 
 
 def test_reuse_learners_stay_stabilizing_and_beat_the_start(di):
-    res = S.sample_efficiency(di, K0, seeds=3, horizon=30, max_rollouts=64,
+    res = SE.sample_efficiency(di, K0, seeds=3, horizon=30, max_rollouts=64,
                               learners=("gauss_newton_reuse", "newton_reuse", "nominal"))
     assert all(res.always_stabilizing().values())
     for k in ("gauss_newton_reuse", "newton_reuse"):
         assert np.all(res.traces[k].error_at([64])[:, 0] < 1e-2 * res.start_error)
 
 
-def test_verdict_rows(tiny):
-    rows = S.verdict({"di": tiny}, (1e-1, 1e-2))
-    assert {r["learner"] for r in rows} == set(S.LEARNERS)
+def _hand_trace(hits, n=4):
+    """A trace whose seed s first reaches an error <= 1e-2 at ``hits[s]`` rollouts (never if inf)."""
+    r = np.arange(n + 1) * 10.0
+    errs = []
+    for h in hits:
+        e = np.full(n + 1, 0.5)
+        if math.isfinite(h):
+            e[int(h // 10):] = 1e-3
+        errs.append(e)
+    return SE.Trace([r.copy() for _ in hits], errs)
+
+
+def test_verdict_rows_on_hand_built_traces():
+    # medians, worst seeds and ratios known by construction, not recomputed through the same methods
+    res = SE.SampleEfficiency({"nominal": _hand_trace([20.0, 10.0, 40.0]),
+                               "newton": _hand_trace([40.0, 30.0, math.inf]),
+                               "never": _hand_trace([math.inf] * 3)}, J_star=1.0, start_error=0.5, horizon=20, seeds=3)
+    res.traces["never"].errors[1][2] = math.inf  # one unstable iterate
+    rows = {r["learner"]: r for r in SE.verdict({"di": res}, (1e-1, 1e-2))}
+    assert set(rows) == {"nominal", "newton", "never"} and all(r["system"] == "di" for r in rows.values())
+    for eps in (1e-1, 1e-2):  # 0.5 > 1e-1 > 1e-2 > 1e-3: both thresholds are first met at the same count
+        assert rows["nominal"]["median"][eps] == 20.0 and rows["nominal"]["worst"][eps] == 40.0
+        assert rows["nominal"]["ratio"][eps] == 1.0
+        assert rows["newton"]["median"][eps] == 40.0 and math.isinf(rows["newton"]["worst"][eps])
+        assert rows["newton"]["ratio"][eps] == 2.0
+        assert math.isinf(rows["never"]["median"][eps]) and math.isinf(rows["never"]["ratio"][eps])
+    assert rows["nominal"]["stabilizing"] and rows["newton"]["stabilizing"] and not rows["never"]["stabilizing"]
+    # without the reference learner every ratio is nan
+    no_ref = SE.verdict({"di": res}, (1e-2,), reference="adam")
+    assert all(math.isnan(r["ratio"][1e-2]) for r in no_ref)
+
+
+def test_verdict_rows_tiny(tiny):
+    rows = SE.verdict({"di": tiny}, (1e-1, 1e-2))
+    assert [r["learner"] for r in rows] == list(SE.LEARNERS)
     for r in rows:
-        need = tiny.rollouts_to_reach(1e-2)
-        assert r["median"][1e-2] == need[r["learner"]]
-        assert r["worst"][1e-2] >= r["median"][1e-2]
-        if r["learner"] == "nominal":
-            assert r["ratio"][1e-2] == pytest.approx(1.0) or math.isnan(r["ratio"][1e-2])
+        for eps in (1e-1, 1e-2):
+            assert r["worst"][eps] >= r["median"][eps]  # the worst seed needs at least the median's count
+        assert r["median"][1e-1] <= r["median"][1e-2]  # a looser accuracy is reached no later
 
 
 def test_fit_slope():
     b = np.array([1.0, 10.0, 100.0])
-    assert S.fit_slope(b, 3.0 / b) == pytest.approx(-1.0)
-    assert math.isnan(S.fit_slope(b, [np.inf, np.inf, 1.0]))
+    assert SE.fit_slope(b, 3.0 / b) == pytest.approx(-1.0)
+    assert math.isnan(SE.fit_slope(b, [np.inf, np.inf, 1.0]))
 
 
 def test_estimator_errors_tiny(di):
     K = torch.tensor([[0.2, 0.8]], dtype=torch.float64)
-    errs = S.estimator_errors(di, K, [4, 64], seeds=2, horizon=20)
-    assert set(errs) == set(S.ESTIMATORS)
+    errs = SE.estimator_errors(di, K, [4, 64], seeds=2, horizon=20)
+    assert set(errs) == set(SE.ESTIMATORS)
     for v in errs.values():
         assert v.shape == (2, 2) and np.all(np.isfinite(v)) and np.all(v >= 0)
 
 
 def test_tuned_step_is_a_candidate_and_refuses_all_unstable(di):
     steps = (1e-4, 1e-3)
-    step = S.tune_zeroth_order_step(di, K0, steps, seeds=2, horizon=20, max_rollouts=80, directions=4)
+    step = SE.tune_zeroth_order_step(di, K0, steps, seeds=2, horizon=20, max_rollouts=80, directions=4)
     assert step in steps
     with pytest.raises(LQRInputError, match="steps must hold"):
-        S.tune_zeroth_order_step(di, K0, (1e3,), seeds=2, horizon=20, max_rollouts=80, directions=4)
+        SE.tune_zeroth_order_step(di, K0, (1e3,), seeds=2, horizon=20, max_rollouts=80, directions=4)
 
 
 def test_recht_setting_and_score():
@@ -118,7 +152,7 @@ def test_recht_setting_and_score():
 
 
 def test_recht_anchor_tiny():
-    a = S.recht_anchor(seeds=2, max_rollouts=200, nominal_rollouts=4)
+    a = anchor.recht_anchor(seeds=2, max_rollouts=200, nominal_rollouts=4)
     assert set(a.traces) == {"nominal", "policy_gradient", "random_search"}
     # nominal control from ONE open-loop rollout of 10 steps: the cost within 1e-2 of optimal (Recht: ~3 digits)
     assert a.median_error_at("nominal", 1) < 1e-2

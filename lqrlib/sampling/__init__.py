@@ -20,33 +20,17 @@ Modules, by job:
 * :mod:`~lqrlib.sampling.newton`: the exact Hessian and Newton direction
   (with Lambda) from transitions alone;
 * :mod:`~lqrlib.sampling.nominal`: least-squares identification and the
-  certainty-equivalent gain (Recht 2019);
-* :mod:`~lqrlib.sampling.experiment`: the sample-efficiency protocol of the
-  chapter "Learning from samples" (:data:`LEARNERS`, data reuse);
-* :mod:`~lqrlib.sampling.anchor`: Recht's (2019) undiscounted double-integrator
-  experiment, run as an anchor.
+  certainty-equivalent gain (Recht 2019).
+
+The chapter's sample-efficiency protocol lives in ``book/sample_efficiency.py``
+(Recht's anchor in ``book/recht_anchor.py``), outside the library.
 
 Every estimator returns an :class:`Estimate` (or a :class:`QFunction`) with
 the number of rollouts and state transitions it used.
 """
 
 from ._common import Estimate
-from .anchor import RechtAnchor, recht_anchor
 from .environment import GAUSSIAN, LQRSimulator, Noise, as_environment
-from .experiment import (
-    ESTIMATORS,
-    LEARNERS,
-    ZO_STEPS,
-    SampleEfficiency,
-    Trace,
-    estimator_errors,
-    fit_slope,
-    run_verdict,
-    sample_efficiency,
-    tune_zeroth_order_step,
-    verdict,
-    verdict_systems,
-)
 from .newton import (
     hessian_from_transitions,
     newton_direction,
@@ -71,26 +55,18 @@ from .rollouts import Rollouts, rollout, run_policy, truncated_cost, truncation_
 from .zeroth_order import sphere_directions, zeroth_order_gradient
 
 __all__ = [
-    "ESTIMATORS",
     "GAUSSIAN",
-    "LEARNERS",
-    "ZO_STEPS",
     "Estimate",
     "LQRSimulator",
     "Moments",
     "Noise",
     "QFunction",
-    "RechtAnchor",
     "Rollouts",
-    "SampleEfficiency",
-    "Trace",
     "Transitions",
     "as_environment",
     "collect_transitions",
     "estimate_sigma",
     "estimated_cost",
-    "estimator_errors",
-    "fit_slope",
     "gauss_newton_direction",
     "hessian_from_transitions",
     "identify",
@@ -101,17 +77,11 @@ __all__ = [
     "newton_from_transitions",
     "nominal_gain",
     "q_function",
-    "recht_anchor",
     "rollout",
     "run_policy",
-    "run_verdict",
-    "sample_efficiency",
     "sampled_hessian",
     "sphere_directions",
     "truncated_cost",
     "truncation_bias",
-    "tune_zeroth_order_step",
-    "verdict",
-    "verdict_systems",
     "zeroth_order_gradient",
 ]

@@ -24,7 +24,7 @@ def double_integrator(gamma=0.9, r=1.0, sigma0=1.0, sigma_w=1e-2):
     velocity; the input is a force). Recht uses an undiscounted horizon of 10
     steps, one initial state ``x0 = (-1, 0)`` and process noise
     ``1e-2 * randn``, i.e. covariance ``1e-4 I`` (his setting is run as it is
-    by :func:`lqrlib.sampling.recht_anchor`). The discounted setting of this
+    by the book's ``recht_anchor`` (``book/recht_anchor.py``)). The discounted setting of this
     book needs a random initial state and a discount instead; our choices are
     ``gamma = 0.9`` (an effective horizon ``1/(1-gamma) = 10``, Recht's),
     ``Sigma0 = sigma0 I`` with ``sigma0 = 1`` (so ``x0 = (-1, 0)`` is a

@@ -1,5 +1,9 @@
 """The sample-efficiency protocol of the chapter "Learning from samples".
 
+A protocol module of the book (``book/sample_efficiency.py``), not part of
+:mod:`lqrlib`: it composes the library's model-free estimators
+(:mod:`lqrlib.sampling`) into the chapter's learners and verdict.
+
 :func:`sample_efficiency` runs, for several seeds, the learners of
 :data:`LEARNERS` from one starting gain ``K0`` and records the relative cost
 error ``(J(K) - J*) / J*`` of the current gain after EVERY update against the
@@ -41,15 +45,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from .. import systems
-from .._validation import check_positive_float, check_positive_int
-from ..errors import LQRInputError
-from ..linalg import unvec
-from ._common import check_gain
-from .environment import GAUSSIAN, LQRSimulator, as_noise
-from .newton import hessian_from_transitions, newton_from_transitions
-from .nominal import identify, nominal_gain
-from .qfunction import (
+from lqrlib import systems
+from lqrlib._validation import check_positive_float, check_positive_int
+from lqrlib.errors import LQRInputError
+from lqrlib.linalg import unvec
+from lqrlib.sampling._common import check_gain
+from lqrlib.sampling.environment import GAUSSIAN, LQRSimulator, as_noise
+from lqrlib.sampling.newton import hessian_from_transitions, newton_from_transitions
+from lqrlib.sampling.nominal import identify, nominal_gain
+from lqrlib.sampling.qfunction import (
     Moments,
     _value,
     collect_transitions,
@@ -57,8 +61,8 @@ from .qfunction import (
     lstdq,
     natural_direction,
 )
-from .rollouts import run_policy
-from .zeroth_order import zeroth_order_gradient
+from lqrlib.sampling.rollouts import run_policy
+from lqrlib.sampling.zeroth_order import zeroth_order_gradient
 
 __all__ = [
     "ESTIMATORS",

@@ -11,9 +11,10 @@ and its direction need not descend; ``H = 2 Sigma kron G`` is positive
 definite at every stabilizing gain (``Sigma > 0`` when ``Sigma_eff > 0``).
 
 Every quantity comes from :meth:`lqrlib.LQR.at`, the same closed forms the
-optimizers use; the stability test of the whole grid is one batched
-eigenvalue computation, so a 200 x 120 grid over the pendulum takes a few
-seconds on one core.
+optimizers use, and every cell is marked by lqrlib's one stability decision
+(:func:`lqrlib.linalg.gamma_stability`); a 200 x 120 grid over the pendulum
+takes a few seconds on one core. This is the book's figure tool (``book/``),
+not part of lqrlib.
 """
 
 from __future__ import annotations
@@ -23,10 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ._validation import as_tensor, check_finite
-from .errors import LQRInputError, NotStabilizingError, collect_ill_conditioned
-from .linalg import unvec, vec
-from .lqr import LQR
+from lqrlib._validation import as_tensor, check_finite
+from lqrlib.errors import LQRInputError, NotStabilizingError, collect_ill_conditioned
+from lqrlib.linalg import unvec, vec
+from lqrlib.lqr import LQR
 
 __all__ = ["CurvatureAtlas", "curvature_atlas"]
 
@@ -120,16 +121,23 @@ def _axis(x, name):
     return arr.numpy()
 
 
-def curvature_atlas(lqr, k1, k2):
-    """Cost, curvature and Newton / Gauss-Newton directions on a grid of gains.
+def curvature_atlas(lqr, k1, k2, policy=None):
+    """Cost, curvature and Newton / Gauss-Newton directions on a grid of two parameters.
+
+    The book's one gain grid: the full gain of a system with two gain entries
+    (``policy=None``), or a two-parameter policy class ``K(theta)``
+    (:class:`lqrlib.policies.LinearPolicy` with ``p == 2``), in ``theta``.
 
     Parameters
     ----------
     lqr : LQR
-        A system whose gain has two entries (``lqr.m * lqr.n == 2``).
+        The system; with ``policy=None`` its gain has two entries (``lqr.m * lqr.n == 2``).
     k1, k2 : array_like, 1-D
-        Strictly increasing grid values of ``theta = vec(K) = (k1, k2)``
-        (for the pendulum, ``K = [[k1, k2]]``).
+        Strictly increasing grid values of ``theta = (k1, k2)``: ``vec(K)``
+        for the full gain (for the pendulum, ``K = [[k1, k2]]``), the class's
+        parameters otherwise.
+    policy : LinearPolicy, optional
+        A two-parameter class; derivatives are then in ``theta``.
 
     Returns
     -------
@@ -141,13 +149,16 @@ def curvature_atlas(lqr, k1, k2):
     Raises
     ------
     LQRInputError
-        If ``lqr`` is not an :class:`~lqrlib.LQR` with ``m * n == 2``, or
-        ``k1``/``k2`` are not finite, strictly increasing 1-D arrays.
+        If ``lqr`` is not an :class:`~lqrlib.LQR` with ``m * n == 2`` (or the
+        class has ``p != 2``), or ``k1``/``k2`` are not finite, strictly
+        increasing 1-D arrays.
 
     Notes
     -----
-    Each grid point is judged by :meth:`lqrlib.LQR.at`, whose stability
-    decision (:func:`lqrlib.linalg.gamma_stability`) marks the cell;
+    Each grid point is judged by :meth:`lqrlib.LQR.at` (or
+    :meth:`~lqrlib.policies.LinearPolicy.at`), whose stability decision
+    (:func:`lqrlib.linalg.gamma_stability`) marks the cell, so
+    ``stabilizing`` is ``discounted_radius < 1 - 4 n eps`` cell by cell;
     stabilizing points are evaluated there (the closed forms of Eqs 8, 16,
     18, 19, 21-23), and the eigenvalues and Newton solves are batched at the
     end.
@@ -155,25 +166,48 @@ def curvature_atlas(lqr, k1, k2):
     if not isinstance(lqr, LQR):
         raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
     m, n = lqr.m, lqr.n
-    if m * n != 2:
-        raise LQRInputError(f"the atlas needs a gain with two entries (m * n == 2), got m = {m}, n = {n}")
+    if policy is None:
+        if m * n != 2:
+            raise LQRInputError(f"the atlas needs a gain with two entries (m * n == 2), got m = {m}, n = {n}")
+
+        def gain(theta):
+            return unvec(theta, m, n)
+
+        def point(theta):
+            pt = lqr.at(gain(theta))
+            return pt, pt
+
+        def gn_direction(pt):
+            return vec(-torch.linalg.solve(pt.G, pt.E))
+    else:
+        policy.check(lqr)
+        if policy.p != 2:
+            raise LQRInputError(f"the atlas needs a class with two parameters, got p = {policy.p}")
+        gain = policy.gain
+
+        def point(theta):
+            pt = policy.at(lqr, theta)
+            return pt, pt.point
+
+        def gn_direction(pt):
+            return pt.gauss_newton_direction()
+
     k1, k2 = _axis(k1, "k1"), _axis(k2, "k2")
     shape = (k2.size, k1.size)
     K1, K2 = np.meshgrid(k1, k2)
     theta = torch.as_tensor(np.stack([K1.ravel(), K2.ravel()], axis=1), dtype=lqr.dtype, device=lqr.device)
-    Ks = unvec(theta, m, n)
     rho = np.full(K1.size, np.nan)
 
     idx, costs, hess, gn, grads, gn_dirs, ill = [], [], [], [], [], [], []
     for i in range(K1.size):
         try:  # the point's own decision (lqrlib.linalg.gamma_stability) marks the cell
-            pt = lqr.at(Ks[i])
+            pt, full_point = point(theta[i])
         except NotStabilizingError:
-            rho[i] = lqr.discounted_radius(Ks[i])
+            rho[i] = lqr.discounted_radius(gain(theta[i]))
             continue
-        rho[i] = pt.discounted_radius
+        rho[i] = full_point.discounted_radius
         with collect_ill_conditioned() as flagged:
-            values = (float(pt.cost), pt.hessian, pt.gauss_newton, pt.grad, vec(-torch.linalg.solve(pt.G, pt.E)))
+            values = (float(pt.cost), pt.hessian, pt.gauss_newton, pt.grad, gn_direction(pt))
         idx.append(i)
         ill.append(bool(flagged))
         for store, v in zip((costs, hess, gn, grads, gn_dirs), values):

@@ -1,4 +1,4 @@
-"""A reusable harness for comparing policy-optimization rules and timing them.
+"""The book's harness for comparing policy-optimization rules and timing them (not part of lqrlib).
 
 Starting gains (:func:`draw_starts`), runs of several rules from the same
 starts (:func:`compare_rules`, :class:`Comparison`), and the measurement
@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from . import fuzz
-from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError
-from .optimizers import run
+from lqrlib import fuzz
+from lqrlib._validation import check_positive_float, check_positive_int
+from lqrlib.errors import LQRInputError
+from lqrlib.optimizers import run
 
 __all__ = [
     "Comparison",

@@ -1,5 +1,9 @@
 """Recht's (2019) double-integrator experiment, run here as an anchor.
 
+A protocol module of the book (``book/recht_anchor.py``), not part of
+:mod:`lqrlib`: the chapter "Learning from samples" runs it with
+:func:`recht_anchor`.
+
 The setting of "A Tour of Reinforcement Learning" and its
 ``lqr_policy_comparisons`` notebook: ``A = [[1, 1], [0, 1]]``,
 ``B = [0, 1]'``, ``Q = diag(1, 0)``, ``R = 1``, every rollout starts at
@@ -33,12 +37,13 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from ..lqr import LQR
-from .environment import LQRSimulator
-from .experiment import Trace
-from .nominal import identify
-from .qfunction import Transitions, collect_transitions
-from .rollouts import run_policy
+from lqrlib.lqr import LQR
+from lqrlib.sampling.environment import LQRSimulator
+from lqrlib.sampling.nominal import identify
+from lqrlib.sampling.qfunction import Transitions, collect_transitions
+from lqrlib.sampling.rollouts import run_policy
+
+from sample_efficiency import Trace  # the book's protocol module, next to this one
 
 __all__ = ["RechtAnchor", "recht_anchor", "recht_cost", "recht_simulator"]
 

@@ -196,6 +196,7 @@ class TestBadlyScaledInput:
         with pytest.raises(NoStabilizingGainError, match="uncontrollable mode"):
             lqr.optimal_gain()
 
+    @pytest.mark.exact("a mode of sqrt(gamma) A exactly on the unit circle (1/sqrt(0.9) times sqrt(0.9))")
     def test_unobserved_unit_circle_mode_is_named(self):
         """A mode of sqrt(gamma) A exactly on the unit circle that Q does not see: no stabilizing solution."""
         lam = 1 / math.sqrt(0.9)

@@ -140,7 +140,7 @@ class TestEigenbasisThreshold:
         assert not errs["warned"] and errs["lambda_path"] == "directions"
         assert errs["hessian"] < 1e-5 and errs["hvp"] < 1e-5
         # Lambda itself (float32 takes the directional path here) ...
-        low = LQR(*(x.float() for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), 0.9)
+        low = accuracy.in_dtype(lqr, torch.float32)  # the same problem in float32 (not fuzzed again)
         lam_ref = (ref["hessian"] - lqr.gauss_newton(K).numpy()) / 0.9
         assert rel(low.transition_term(torch.zeros(1, 2)), lam_ref) < 1e-5
         # ... while float64 still contracts in the eigenbasis (cond(W) < 1e4), accurately: a similarity

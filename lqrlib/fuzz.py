@@ -75,7 +75,8 @@ def perturb(X, tag, symmetric=False):
     >>> import torch
     >>> from lqrlib import fuzz
     >>> X = torch.eye(2, dtype=torch.float64)
-    >>> fuzz.SEED is not None or bool((fuzz.perturb(X, "Q", symmetric=True) == X).all())
+    >>> with fuzz.suspended():  # off: X itself
+    ...     fuzz.perturb(X, "Q", symmetric=True) is X
     True
     """
     if SEED is None or not isinstance(X, torch.Tensor) or not X.is_floating_point():

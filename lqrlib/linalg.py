@@ -179,7 +179,7 @@ def gamma_stability(A, gamma):
     >>> from lqrlib.linalg import gamma_stability
     >>> gamma_stability(torch.tensor([[2.0]], dtype=torch.float64), 0.25)
     (False, 1.0)
-    >>> gamma_stability(torch.tensor([[1.5]], dtype=torch.float64), 0.25)[0]
+    >>> bool(gamma_stability(torch.tensor([[1.5]], dtype=torch.float64), 0.25)[0])
     True
     """
     rho = discounted_radius(A, gamma)

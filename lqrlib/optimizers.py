@@ -241,8 +241,9 @@ def truncated_cg(hvp, g, max_iter):
     Examples
     --------
     >>> import torch
-    >>> H = 2 * torch.eye(2, dtype=torch.float64)  # one product solves it exactly
-    >>> d, used, negative = truncated_cg(lambda v: H @ v, torch.tensor([2.0, 4.0], dtype=torch.float64), 2)
+    >>> H = 2 * torch.eye(2, dtype=torch.float64)  # one product
+    >>> g = torch.tensor([2.0, 4.0], dtype=torch.float64)
+    >>> d, used, negative = truncated_cg(lambda v: H @ v, g, 2)
     >>> d.tolist(), used, negative
     ([-1.0, -2.0], 1, False)
     """

@@ -1,7 +1,7 @@
 # Build and test the book. Everything runs inside .venv (created on demand).
 #
 #   make venv    create .venv and install requirements.txt + lqrlib (editable)
-#   make lint    ruff check (pyflakes + bugbear rules, see pyproject.toml)
+#   make lint    ruff check (pyflakes, bugbear, pycodestyle, isort, mccabe; pyproject.toml)
 #   make test    library tests, then every notebook under book/ with nbval
 #   make book    execute every notebook and build the HTML (fails on any
 #                warning and on any cell error)

@@ -16,8 +16,8 @@ _BOOK = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if _BOOK not in sys.path:
     sys.path.insert(0, _BOOK)
 
-from harness import fit_exponent, median_time  # noqa: E402
-from lqrlib import systems  # noqa: E402
+from harness import fit_exponent, median_time
+from lqrlib import systems
 
 __all__ = [
     "FAMILY_DOC",

@@ -39,10 +39,10 @@ for _p in (_ROOT, _HERE):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-import torch  # noqa: E402
+import torch
 
-from _common import evaluation_gain, machine_info, table, well_posed  # noqa: E402
-from lqrlib import PolicyPoint, conditioning, systems  # noqa: E402
+from _common import evaluation_gain, machine_info, table, well_posed
+from lqrlib import PolicyPoint, conditioning, systems
 
 
 def paired(fn, repeats, budget):

@@ -32,9 +32,9 @@ for _p in (_ROOT, _HERE):
     if _p not in sys.path:
         sys.path.insert(0, _p)
 
-import torch  # noqa: E402
+import torch
 
-from _common import (  # noqa: E402
+from _common import (
     FAMILY_DOC,
     evaluation_gain,
     fit_exponent,
@@ -43,9 +43,9 @@ from _common import (  # noqa: E402
     table,
     well_posed,
 )
-from lqrlib import PolicyPoint, structured, vec  # noqa: E402
-from harness import proc_status_bytes  # noqa: E402
-from lqrlib.riccati import riccati_gain  # noqa: E402
+from harness import proc_status_bytes
+from lqrlib import PolicyPoint, structured, vec
+from lqrlib.riccati import riccati_gain
 
 # The reconstruction's reported times of one exact Hessian (kronecker), n = 8..48.
 RECON_N = [8, 16, 24, 32, 48]
@@ -168,7 +168,8 @@ def child_main(argv):
         out["finite"] = bool(torch.isfinite(H).all())
         del H
         if repeats > 0:
-            out["t_median"], out["repeats"], _ = median_time(lambda lqr=lqr, K=K: structured_hessian(lqr, K), repeats, 0)
+            out["t_median"], out["repeats"], _ = median_time(
+                lambda lqr=lqr, K=K: structured_hessian(lqr, K), repeats, 0)
         out["hwm_final_kb"] = max(out["hwm_setup_kb"], _proc_status("VmHWM"))
     else:
         out["hwm_final_kb"] = _proc_status("VmHWM")
@@ -457,13 +458,15 @@ def summary(cfg, r):
         line(r["mem_t"] < 30 and r["mem_finite"],
              f"[3] Hessian n = {r['mem_n']}, m = 3 in < 30 s: {fmt_t(r['mem_t'])}"),
         line(mem_gb < 4, f"[3] Hessian n = {r['mem_n']}, m = 3 peak memory < 4 GB: {mem_gb * 1e3:.0f} MB"),
-        line(r["hvp_t"] < 10, f"[4] one hvp from scratch, n = {r['hvp_n']}, m = {r['hvp_m']}, < 10 s: {fmt_t(r['hvp_t'])}"),
+        line(r["hvp_t"] < 10,
+             f"[4] one hvp from scratch, n = {r['hvp_n']}, m = {r['hvp_m']}, < 10 s: {fmt_t(r['hvp_t'])}"),
         line(r["hvp_err"] < 1e-5, f"[4] hvp vs finite difference < 1e-5 (relative): {r['hvp_err']:.1e}"),
         line(r["s_last"] < 3.5,
              f"[5] structured growth exponent over n = {','.join(map(str, r['s_sizes'][-3:]))} "
              f"< 3.5: {r['s_last']:.2f}"),
     ]
-    print("\nSummary" + (" (QUICK run: [4] at n = 256, m = 3, not n = 1024, m = 4; [2], [5] fewer sizes; fewer repeats)" if cfg.quick else ""))
+    quick = " (QUICK run: [4] at n = 256, m = 3, not n = 1024, m = 4; [2], [5] fewer sizes; fewer repeats)"
+    print("\nSummary" + (quick if cfg.quick else ""))
     print(table(["", "requirement: measured"], rows))
     return all(x[0] == "PASS" for x in rows)
 
@@ -472,7 +475,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fast smoke run (< 30 s), fewer sizes and repeats")
     ap.add_argument("--threads", type=int, default=1,
-                    help="torch.set_num_threads (default 1: small matrices on a shared machine; 0 keeps torch's default)")
+                    help="torch.set_num_threads (default 1: small matrices on a shared machine; "
+                         "0 keeps torch's default)")
     ap.add_argument("--strict", action="store_true", help="exit with status 1 if any requirement fails")
     ap.add_argument("--_child", nargs=7, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)

@@ -38,10 +38,10 @@ for _p in (_ROOT, _BOOK, _HERE):
 
 import numpy as np
 import torch
-from _common import median_time
 
 import recht_anchor
 import sample_efficiency
+from _common import median_time
 from lqrlib import sampling, systems
 
 HORIZON = 20

@@ -12,8 +12,9 @@ Two problems (lqrlib.systems):
 Starts: 10 per problem, seeded; building theta0 = 0.1 N(0, I) (redrawn until gamma-stabilizing;
 K = 0 is stabilizing, the open loop is stable), example theta0 uniform in [-2, 2]^2 (redrawn
 until stabilizing). Stopping: the relative gradient |grad_theta J| max(|theta|, 1) / J <= tol
-(lqrlib.policies.relative_gradient; tol = 1e-8; the Newton rows also to 1e-10 for the moonshot). Seconds: the median over --repeats runs of each
-start, then the median over starts; ratios are medians of per-start ratios to exact Newton.
+(lqrlib.policies.relative_gradient; tol = 1e-8; the Newton rows also to 1e-10 for the moonshot).
+Seconds: the median over --repeats runs of each start, then the median over starts; ratios are
+medians of per-start ratios to exact Newton.
 """
 
 from __future__ import annotations
@@ -33,8 +34,8 @@ for _p in (_ROOT, _HERE):
 
 import numpy as np
 import torch
-from _common import machine_info, table  # (also puts book/ on sys.path)
 
+from _common import machine_info, table  # (also puts book/ on sys.path)
 from baselines import minimize  # the book's scipy baselines (book/baselines.py)
 from lqrlib import systems
 from lqrlib.policies import (
@@ -46,18 +47,20 @@ from lqrlib.policies import (
 
 #: name -> (callable(lqr, pol, theta0, tol, max_iter) -> PolicyHistory)
 METHODS = {
-    "gradient": lambda l, p, t, tol, it: run(l, p, t, "gradient", grad_tol=tol, max_iter=it),
-    "Gauss-Newton (unit step)": lambda l, p, t, tol, it: run(
-        l, p, t, "gauss_newton", line_search="fixed", grad_tol=tol, max_iter=it),
-    "classical (scipy Lyapunov)": lambda l, p, t, tol, it: classical_iteration(l, p, t, grad_tol=tol, max_iter=it),
-    "Gauss-Newton (Armijo)": lambda l, p, t, tol, it: run(l, p, t, "gauss_newton", grad_tol=tol, max_iter=it),
-    "Newton (diagonal damping)": lambda l, p, t, tol, it: run(l, p, t, "newton", grad_tol=tol, max_iter=it),
-    "Newton (eigen modification)": lambda l, p, t, tol, it: run(
-        l, p, t, "newton", damping="eigen", grad_tol=tol, max_iter=it),
-    "Newton or Gauss-Newton (better unit step)": lambda l, p, t, tol, it: run(l, p, t, "newton_gn", grad_tol=tol, max_iter=it),
-    "Newton-CG (hvp)": lambda l, p, t, tol, it: run(l, p, t, "newton_cg", grad_tol=tol, max_iter=it),
-    "scipy BFGS": lambda l, p, t, tol, it: minimize(l, p, t, "BFGS", grad_tol=tol, max_iter=it),
-    "scipy trust-ncg (hvp)": lambda l, p, t, tol, it: minimize(l, p, t, "trust-ncg", grad_tol=tol, max_iter=it),
+    "gradient": lambda lqr, p, t, tol, it: run(lqr, p, t, "gradient", grad_tol=tol, max_iter=it),
+    "Gauss-Newton (unit step)": lambda lqr, p, t, tol, it: run(
+        lqr, p, t, "gauss_newton", line_search="fixed", grad_tol=tol, max_iter=it),
+    "classical (scipy Lyapunov)": lambda lqr, p, t, tol, it: classical_iteration(
+        lqr, p, t, grad_tol=tol, max_iter=it),
+    "Gauss-Newton (Armijo)": lambda lqr, p, t, tol, it: run(lqr, p, t, "gauss_newton", grad_tol=tol, max_iter=it),
+    "Newton (diagonal damping)": lambda lqr, p, t, tol, it: run(lqr, p, t, "newton", grad_tol=tol, max_iter=it),
+    "Newton (eigen modification)": lambda lqr, p, t, tol, it: run(
+        lqr, p, t, "newton", damping="eigen", grad_tol=tol, max_iter=it),
+    "Newton or Gauss-Newton (better unit step)": lambda lqr, p, t, tol, it: run(
+        lqr, p, t, "newton_gn", grad_tol=tol, max_iter=it),
+    "Newton-CG (hvp)": lambda lqr, p, t, tol, it: run(lqr, p, t, "newton_cg", grad_tol=tol, max_iter=it),
+    "scipy BFGS": lambda lqr, p, t, tol, it: minimize(lqr, p, t, "BFGS", grad_tol=tol, max_iter=it),
+    "scipy trust-ncg (hvp)": lambda lqr, p, t, tol, it: minimize(lqr, p, t, "trust-ncg", grad_tol=tol, max_iter=it),
 }
 BASE = "Newton (diagonal damping)"
 HYBRID = "Newton or Gauss-Newton (better unit step)"
@@ -84,6 +87,11 @@ def problems(n_stories, n_starts):
             starts.append(t)
     out["example"] = (lqr, pol, starts)
     return out
+
+
+def _median(xs):
+    """The median, or nan for no values (a method that never converged)."""
+    return statistics.median(xs) if xs else math.nan
 
 
 def tail_rate(h):
@@ -141,13 +149,13 @@ def main(argv=None):
         for name, rows in res.items():
             conv = [r for r in rows if r["h"].converged]
             same = sum(abs(r["h"].cost[-1] - J_best) <= 1e-7 * abs(J_best) for r in conv)
-            med = (lambda xs: statistics.median(xs) if xs else math.nan)
-            ratio = med([r["sec"] / base[i] for i, r in enumerate(rows) if r["h"].converged and res[BASE][i]["h"].converged])
+            ratio = _median([r["sec"] / base[i] for i, r in enumerate(rows)
+                             if r["h"].converged and res[BASE][i]["h"].converged])
             out.append([name, f"{len(conv)}/{len(rows)}", f"{same}",
-                        f"{med([r['h'].iterations for r in conv]):.0f}",
-                        f"{med([r['h'].evaluations[-1] for r in conv]):.0f}",
-                        f"{med([r['sec'] for r in conv]):.3g}", f"{ratio:.2f}",
-                        f"{med([tail_rate(r['h']) for r in conv]):.2g}",
+                        f"{_median([r['h'].iterations for r in conv]):.0f}",
+                        f"{_median([r['h'].evaluations[-1] for r in conv]):.0f}",
+                        f"{_median([r['sec'] for r in conv]):.3g}", f"{ratio:.2f}",
+                        f"{_median([tail_rate(r['h']) for r in conv]):.2g}",
                         f"{max(r['h'].relative_grad[-1] for r in rows):.1e}"])
         print(table(["method", "reached", "at best J", "iterations", "evaluations", "seconds", "x Newton",
                      "tail rate", "worst final"], out))

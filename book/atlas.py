@@ -49,7 +49,8 @@ class CurvatureAtlas:
     discounted_radius : numpy.ndarray
         ``rho(sqrt(gamma) (A - B K))`` at every grid point.
     stabilizing : numpy.ndarray of bool
-        Where the gain is gamma-stabilizing (``discounted_radius < 1 - 4 n eps``, :func:`lqrlib.linalg.gamma_stability`).
+        Where the gain is gamma-stabilizing (``discounted_radius < 1 - 4 n eps``,
+        :func:`lqrlib.linalg.gamma_stability`).
     cost : numpy.ndarray
         ``J(K)``.
     hessian_eigenvalues : numpy.ndarray, shape (len(k2), len(k1), 2)
@@ -121,6 +122,41 @@ def _axis(x, name):
     return arr.numpy()
 
 
+def _full_gain(lqr):
+    """``(gain, point, gn_direction)`` of :func:`curvature_atlas` for the full gain, ``theta = vec(K)``."""
+    m, n = lqr.m, lqr.n
+    if m * n != 2:
+        raise LQRInputError(f"the atlas needs a gain with two entries (m * n == 2), got m = {m}, n = {n}")
+
+    def gain(theta):
+        return unvec(theta, m, n)
+
+    def point(theta):
+        pt = lqr.at(gain(theta))
+        return pt, pt
+
+    def gn_direction(pt):
+        return vec(-torch.linalg.solve(pt.G, pt.E))
+
+    return gain, point, gn_direction
+
+
+def _policy_class(lqr, policy):
+    """``(gain, point, gn_direction)`` of :func:`curvature_atlas` for a two-parameter class, in ``theta``."""
+    policy.check(lqr)
+    if policy.p != 2:
+        raise LQRInputError(f"the atlas needs a class with two parameters, got p = {policy.p}")
+
+    def point(theta):
+        pt = policy.at(lqr, theta)
+        return pt, pt.point
+
+    def gn_direction(pt):
+        return pt.gauss_newton_direction()
+
+    return policy.gain, point, gn_direction
+
+
 def curvature_atlas(lqr, k1, k2, policy=None):
     """Cost, curvature and Newton / Gauss-Newton directions on a grid of two parameters.
 
@@ -165,33 +201,7 @@ def curvature_atlas(lqr, k1, k2, policy=None):
     """
     if not isinstance(lqr, LQR):
         raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
-    m, n = lqr.m, lqr.n
-    if policy is None:
-        if m * n != 2:
-            raise LQRInputError(f"the atlas needs a gain with two entries (m * n == 2), got m = {m}, n = {n}")
-
-        def gain(theta):
-            return unvec(theta, m, n)
-
-        def point(theta):
-            pt = lqr.at(gain(theta))
-            return pt, pt
-
-        def gn_direction(pt):
-            return vec(-torch.linalg.solve(pt.G, pt.E))
-    else:
-        policy.check(lqr)
-        if policy.p != 2:
-            raise LQRInputError(f"the atlas needs a class with two parameters, got p = {policy.p}")
-        gain = policy.gain
-
-        def point(theta):
-            pt = policy.at(lqr, theta)
-            return pt, pt.point
-
-        def gn_direction(pt):
-            return pt.gauss_newton_direction()
-
+    gain, point, gn_direction = _full_gain(lqr) if policy is None else _policy_class(lqr, policy)
     k1, k2 = _axis(k1, "k1"), _axis(k2, "k2")
     shape = (k2.size, k1.size)
     K1, K2 = np.meshgrid(k1, k2)

@@ -23,6 +23,16 @@ __all__ = ["minimize"]
 _SCIPY_METHODS = ("BFGS", "trust-ncg", "Newton-CG", "L-BFGS-B")
 
 
+def _scipy_options(method, max_iter):
+    """scipy's options for ``method``: its own gradient test out of reach (:func:`minimize` stops)."""
+    if method == "Newton-CG":
+        return {"maxiter": max_iter, "xtol": 1e-30}
+    options = {"maxiter": max_iter, "gtol": 1e-300}
+    if method == "BFGS":
+        options["norm"] = 2
+    return options
+
+
 def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
     """``scipy.optimize.minimize`` in ``theta`` on lqrlib's cost, gradient and Hessian-vector products.
 
@@ -69,7 +79,8 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
         count["hvp"] += 1
         return _np(point(x).hvp(torch.as_tensor(v, dtype=lqr.dtype, device=lqr.device)))
 
-    rec = {"theta": [_np(pt0.theta)], "cost": [float(pt0.cost)], "grad": [g0], "evals": [1], "time": [time.perf_counter() - t0]}
+    rec = {"theta": [_np(pt0.theta)], "cost": [float(pt0.cost)], "grad": [g0], "evals": [1],
+           "time": [time.perf_counter() - t0]}
 
     def callback(x, *args):
         p = point(x)
@@ -82,14 +93,8 @@ def minimize(lqr, policy, theta0, method="BFGS", grad_tol=1e-8, max_iter=1000):
             done["converged"] = True
             raise StopIteration
 
-    options = {"maxiter": max_iter, "gtol": 1e-300}
-    if method == "BFGS":
-        options["norm"] = 2
-    if method == "Newton-CG":
-        options = {"maxiter": max_iter, "xtol": 1e-30}
+    options = _scipy_options(method, 0 if done["converged"] else max_iter)
     kwargs = {"hessp": hessp} if method in ("trust-ncg", "Newton-CG") else {}
-    if done["converged"]:
-        options["maxiter"] = 0
     with np.errstate(invalid="ignore", over="ignore"):
         res = scipy.optimize.minimize(fun, _np(pt0.theta), jac=True, method=method, callback=callback,
                                       options=options, **kwargs)

@@ -19,9 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from lqrlib import BACKENDS, PolicyPoint, fuzz, systems
-from lqrlib._validation import check_positive_float, check_positive_int
-from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from harness import (
     compare_rules,
     draw_starts,
@@ -30,6 +27,9 @@ from harness import (
     relative_error,
     stabilizing_draws,
 )
+from lqrlib import BACKENDS, PolicyPoint, fuzz, systems
+from lqrlib._validation import check_positive_float, check_positive_int
+from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from lqrlib.linalg import unvec, vec
 from lqrlib.optimizers import direction, run
 from lqrlib.riccati import riccati_gain, riccati_map_iterates, riccati_solution
@@ -85,7 +85,10 @@ def closed_forms_vs_autograd(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
     while not lqr.is_stabilizing(K):
         K = K / 2
     theta = vec(K)
-    cost = lambda th: lqr.cost(unvec(th, m, n))
+
+    def cost(th):
+        return lqr.cost(unvec(th, m, n))
+
     g_ad = torch.autograd.functional.jacobian(cost, theta)
     H_ad = torch.autograd.functional.hessian(cost, theta)
     grad, hess, gn = {}, {}, {}
@@ -203,7 +206,8 @@ def hessian_assembly_timing(sizes=(8, 16, 24, 32, 48), m=1, backends=("kronecker
             if b == "kronecker" and n > kronecker_max_n:
                 seconds[b].append(math.nan)
                 continue
-            seconds[b].append(median_time(lambda lqr=lqr, K=K, b=b: PolicyPoint(lqr, K, b).hessian, repeats, warmup=1)[0])
+            seconds[b].append(
+                median_time(lambda lqr=lqr, K=K, b=b: PolicyPoint(lqr, K, b).hessian, repeats, warmup=1)[0])
     return HessianTiming(list(sizes), m, family, seconds, notes, repeats)
 
 
@@ -573,5 +577,6 @@ def iteration_cost(sizes, rules=("natural", "gauss_newton", "newton", "newton_cg
         lqr = systems.stable_random_system(n, m, seed)
         K = torch.zeros(m, n, dtype=lqr.dtype)
         for rule in rules:
-            out[rule].append(median_time(lambda lqr=lqr, K=K, r=rule: direction(PolicyPoint(lqr, K), r), repeats, warmup=1)[0])
+            out[rule].append(
+                median_time(lambda lqr=lqr, K=K, r=rule: direction(PolicyPoint(lqr, K), r), repeats, warmup=1)[0])
     return out

@@ -42,7 +42,6 @@ from lqrlib.sampling.environment import LQRSimulator
 from lqrlib.sampling.nominal import identify
 from lqrlib.sampling.qfunction import Transitions, collect_transitions
 from lqrlib.sampling.rollouts import run_policy
-
 from sample_efficiency import Trace  # the book's protocol module, next to this one
 
 __all__ = ["RechtAnchor", "recht_anchor", "recht_cost", "recht_simulator"]
@@ -57,7 +56,10 @@ NOISE_STD = 1e-2
 
 def recht_simulator():
     """Recht's double integrator as an environment: fixed ``x0 = (-1, 0)``, noise ``1e-2 randn``, undiscounted."""
-    t = lambda a: torch.tensor(a, dtype=torch.float64)
+
+    def t(a):
+        return torch.tensor(a, dtype=torch.float64)
+
     # gamma of the LQR object is a placeholder (the simulator's task is undiscounted); Sigma0 is unused (fixed x0)
     lqr = LQR(t(A_RECHT), t(B_RECHT), t(Q_RECHT), t(R_RECHT), t(np.eye(2)), t(NOISE_STD**2 * np.eye(2)), 0.9)
     return LQRSimulator(lqr, x0=(-1.0, 0.0), gamma=1.0)
@@ -143,7 +145,8 @@ def _random_search(env, rel, seeds, max_rollouts, directions, radius, step, seed
         gains = torch.cat([(Ks[:, None] + radius * delta).reshape(-1, 1, 2),
                            (Ks[:, None] - radius * delta).reshape(-1, 1, 2)])
         ret = run_policy(env, gains, 2 * seeds * directions, HORIZON, gen).returns
-        plus, minus = ret[: seeds * directions].reshape(seeds, directions), ret[seeds * directions:].reshape(seeds, directions)
+        half = seeds * directions
+        plus, minus = ret[:half].reshape(seeds, directions), ret[half:].reshape(seeds, directions)
         sd = torch.cat([plus, minus], 1).std(1).clamp(min=1e-12)
         g = ((plus - minus)[..., None, None] * delta).mean(1) / sd[:, None, None]
         Ks = Ks - step * torch.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0)
@@ -209,6 +212,7 @@ def recht_anchor(seeds=10, max_rollouts=5000, nominal_rollouts=64, pg_batch=40, 
         "policy_gradient": _policy_gradient(env, rel, seeds, max_rollouts, pg_batch, pg_sigma, pg_lr, seed),
         "random_search": _random_search(env, rel, seeds, max_rollouts, rs_directions, rs_radius, rs_step, seed),
     }
-    settings = {"seeds": seeds, "max_rollouts": max_rollouts, "pg_batch": pg_batch, "pg_sigma": pg_sigma, "pg_lr": pg_lr,
-                    "rs_directions": rs_directions, "rs_radius": rs_radius, "rs_step": rs_step}
+    settings = {"seeds": seeds, "max_rollouts": max_rollouts,
+                "pg_batch": pg_batch, "pg_sigma": pg_sigma, "pg_lr": pg_lr,
+                "rs_directions": rs_directions, "rs_radius": rs_radius, "rs_step": rs_step}
     return RechtAnchor(traces, J_star, settings)

@@ -481,7 +481,8 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners
         traces["nominal"] = Trace([a[1][0] for a in runs], [a[1][1] for a in runs])
     traces = {k: traces[k] for k in learners}
     settings = {"explore": explore, "directions": directions, "radius": radius, "zo_step": zo_step, "batch0": batch0,
-                    "growth": growth, "nat_step": nat_step, "noise": noise, "max_rollouts": max_rollouts, "zo_max_rollouts": zo_max}
+                "growth": growth, "nat_step": nat_step, "noise": noise, "max_rollouts": max_rollouts,
+                "zo_max_rollouts": zo_max}
     return SampleEfficiency(traces, J_star, rel_error(K0), horizon, seeds, settings)
 
 

@@ -56,41 +56,18 @@ def reference(lqr, K, dps=50):
     with mpmath.workdps(dps):
         mp = mpmath.mp
 
-        def M(t):
-            a = t.detach().cpu().double().numpy()
-            return mp.matrix([[mp.mpf(float(x)) for x in row] for row in a])
-
         g = mp.mpf(lqr.gamma)  # the float gamma, exactly
-        A, B, Q, R, Kmp = M(lqr.A), M(lqr.B), M(lqr.Q), M(lqr.R), M(K)
-        Seff = M(lqr.Sigma0) + g / (1 - g) * M(lqr.Sigma_w)
+        A, B, Q, R, Kmp = (_mp_matrix(t) for t in (lqr.A, lqr.B, lqr.Q, lqr.R, K))
+        Seff = _mp_matrix(lqr.Sigma0) + g / (1 - g) * _mp_matrix(lqr.Sigma_w)
         Acl = A - B * Kmp
 
-        def kronmp(X, Y):
-            out = mp.zeros(X.rows * Y.rows, X.cols * Y.cols)
-            for i in range(X.rows):
-                for j in range(X.cols):
-                    for k in range(Y.rows):
-                        for l in range(Y.cols):
-                            out[i * Y.rows + k, j * Y.cols + l] = X[i, j] * Y[k, l]
-            return out
-
-        def vecmp(X):
-            return mp.matrix([X[i, j] for j in range(X.cols) for i in range(X.rows)])
-
-        def unvecmp(v, r, c):
-            X = mp.zeros(r, c)
-            for j in range(c):
-                for i in range(r):
-                    X[i, j] = v[i + j * r]
-            return X
-
         eye = mp.eye(n * n)
-        T_fwd = eye - g * kronmp(Acl, Acl)  # X - g Acl X Acl'
-        T_adj = eye - g * kronmp(Acl.T, Acl.T)  # X - g Acl' X Acl
+        T_fwd = eye - g * _kron_mp(Acl, Acl)  # X - g Acl X Acl'
+        T_adj = eye - g * _kron_mp(Acl.T, Acl.T)  # X - g Acl' X Acl
         # LU once per operator (mpmath caches nothing across calls)
         def solver(T):
             Tinv = mp.inverse(T)
-            return lambda C: unvecmp(Tinv * vecmp(C), n, n)
+            return lambda C: _unvec_mp(Tinv * _vec_mp(C), n, n)
 
         fwd, adj = solver(T_fwd), solver(T_adj)
         P = adj(Q + Kmp.T * R * Kmp)
@@ -98,7 +75,7 @@ def reference(lqr, K, dps=50):
         E = R * Kmp - g * B.T * P * Acl
         G = R + g * B.T * P * B
         cost = sum(P[i, j] * Seff[j, i] for i in range(n) for j in range(n))
-        grad = vecmp(2 * E * Sigma)
+        grad = _vec_mp(2 * E * Sigma)
         H = mp.zeros(m * n, m * n)
         for col in range(m * n):
             V = mp.zeros(m, n)
@@ -107,19 +84,56 @@ def reference(lqr, K, dps=50):
             AS = Acl * Sigma
             dSigma = fwd(-g * (B * V * AS.T + AS * V.T * B.T))
             HV = 2 * G * V * Sigma - 2 * g * B.T * dP * Acl * Sigma + 2 * E * dSigma
-            H[:, col] = vecmp(HV)
+            H[:, col] = _vec_mp(HV)
 
-        def np_(X):
-            return np.array([[float(X[i, j]) for j in range(X.cols)] for i in range(X.rows)])
-
-        Hn = np_(H)
+        Hn = _np_from_mp(H)
         return {
             "cost": float(cost),
-            "P": np_(P),
-            "Sigma": np_(Sigma),
-            "grad": np_(grad).ravel(),
+            "P": _np_from_mp(P),
+            "Sigma": _np_from_mp(Sigma),
+            "grad": _np_from_mp(grad).ravel(),
             "hessian": (Hn + Hn.T) / 2,
         }
+
+
+# mpmath helpers of :func:`reference`; they work in the precision of the caller's
+# ``mpmath.workdps`` block (mpmath.mp is the global context that it sets).
+
+
+def _mp_matrix(t):
+    """The tensor's float64 values, exactly, as an mpmath matrix."""
+    a = t.detach().cpu().double().numpy()
+    return mpmath.mp.matrix([[mpmath.mp.mpf(float(x)) for x in row] for row in a])
+
+
+def _kron_mp(X, Y):
+    """The Kronecker product of two mpmath matrices."""
+    out = mpmath.mp.zeros(X.rows * Y.rows, X.cols * Y.cols)
+    for i in range(X.rows):
+        for j in range(X.cols):
+            for r in range(Y.rows):
+                for s in range(Y.cols):
+                    out[i * Y.rows + r, j * Y.cols + s] = X[i, j] * Y[r, s]
+    return out
+
+
+def _vec_mp(X):
+    """The columns of an mpmath matrix stacked (vec)."""
+    return mpmath.mp.matrix([X[i, j] for j in range(X.cols) for i in range(X.rows)])
+
+
+def _unvec_mp(v, r, c):
+    """The inverse of :func:`_vec_mp`: an r x c mpmath matrix."""
+    X = mpmath.mp.zeros(r, c)
+    for j in range(c):
+        for i in range(r):
+            X[i, j] = v[i + j * r]
+    return X
+
+
+def _np_from_mp(X):
+    """An mpmath matrix rounded to a float64 numpy array."""
+    return np.array([[float(X[i, j]) for j in range(X.cols)] for i in range(X.rows)])
 
 
 def margin_system(margin, cond=1.0, n=3, m=1, seed=0, gamma=0.9):

@@ -304,7 +304,8 @@ def _root(c1, x1, c2, x2):
 
 
 def _free_factors(pt, d):
-    """Sandwich factors ``(a, f, aB, aA, aAS, fE, fBAS)`` without a solve, from the data ``d`` (:func:`_bounds` or :func:`_data`).
+    """Sandwich factors ``(a, f, aB, aA, aAS, fE, fBAS)`` without a solve, from the data ``d``
+    (:func:`_bounds` or :func:`_data`).
 
     Two free bounds, the smaller taken factor by factor: ``W_a <= P / lmin(Q + K'RK)``
     and ``W_f <= Sigma / lmin(Sigma_eff)`` (``T^{-1}`` is a positive map and
@@ -334,7 +335,8 @@ def _free_factors(pt, d):
 
 
 def _exact_factors(pt):
-    """The factors of :func:`_free_factors`, from four extra Stein solves with the powers (or Schur factors) already computed."""
+    """The factors of :func:`_free_factors`, from four extra Stein solves with the powers (or Schur
+    factors) already computed."""
     s = pt.lqr
     B, Acl, E, S = (x.detach() for x in (s.B, pt.Acl, pt.E, pt.Sigma))
     AS = Acl @ S

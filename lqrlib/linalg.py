@@ -13,11 +13,11 @@ stated in that class's docstring; :data:`WARN_RTOL` holds its bounds).
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import sys
 import warnings
-import functools
 from functools import cached_property
 
 import numpy as np
@@ -579,7 +579,8 @@ def solve_stein_kronecker(A, C, gamma, adjoint=False):
     if not stable:
         raise NotStabilizingError(
             "sqrt(gamma) A must be a contraction for a unique PSD solution; spectral radius "
-            f"{rho:.17g}, expected below 1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
+            f"{rho:.17g}, expected below 1 - {stability_margin(A.shape[0], A.dtype):.2g} "
+            "(lqrlib.linalg.gamma_stability)"
         )
     n = A.shape[-1]
     At = A.mT if adjoint else A

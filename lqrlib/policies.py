@@ -360,8 +360,8 @@ def fixed_modes(lqr, policy, draws=3, seed=0, rtol=1e-8):
     for _ in range(draws):
         theta = torch.as_tensor(rng.standard_normal(policy.p) * scale / max(np.linalg.norm(B, 2), 1e-300))
         Acl = A - B @ policy.gain(theta).numpy()
-        for i, l in enumerate(lam):
-            smin = np.linalg.svd(Acl - l * np.eye(A.shape[0]), compute_uv=False)[-1]
+        for i, z in enumerate(lam):
+            smin = np.linalg.svd(Acl - z * np.eye(A.shape[0]), compute_uv=False)[-1]
             fixed[i] &= smin <= rtol * max(np.linalg.norm(Acl, 2), scale)
     return lam[fixed]
 
@@ -547,6 +547,25 @@ def _record(rec, pt, evals, t0):
     rec["time"].append(time.perf_counter() - t0)
 
 
+def _line_step(lqr, policy, pt, d, line_search, first, armijo):
+    """One step of :func:`run` from ``pt`` along ``d``, trying ``first`` first.
+
+    Returns ``(new, a, evaluations, reason)``: the new :class:`PolicyAt` and
+    its step, or ``(None, None, evaluations, reason)`` when the step failed.
+    """
+    D = policy.gain(d)  # K(theta + a d) = K + a K(d): the class is linear
+    if line_search == "fixed":
+        new = _at_or_none(policy, lqr, pt.theta + first * d)
+        if new is None:
+            return None, None, 1, "fixed step left the gamma-stabilizing set"
+        return new, first, 1, None
+    a, new_pt = armijo_step(lqr, pt.point, D, first, armijo)
+    if a is None:
+        return None, None, armijo.tries, "line search found no acceptable step"
+    evals = 1 + round(math.log(a / first) / math.log(armijo.shrink))
+    return PolicyAt(policy, new_pt, pt.theta + a * d), a, evals, None
+
+
 def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol=1e-8, max_iter=100,
         damping="diagonal", armijo=None):
     """Run one rule in ``theta`` from ``theta0`` until ``|grad| max(|theta|, 1) / J <= grad_tol``.
@@ -638,24 +657,13 @@ def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol
                 rec["step"].append(1.0)
                 pt = chosen[1]
                 continue
-        D = policy.gain(d)  # K(theta + a d) = K + a K(d): the class is linear
-        if line_search == "fixed":
-            new = _at_or_none(policy, lqr, pt.theta + a0 * d)
-            evals += 1
-            if new is None:
-                reason = "fixed step left the gamma-stabilizing set"
-                break
-            a = a0
-        else:
-            first = 2 * last if rule == "gradient" else a0
-            a, new_pt = armijo_step(lqr, pt.point, D, first, armijo)
-            if a is None:
-                evals += armijo.tries
-                reason = "line search found no acceptable step"
-                break
-            evals += 1 + round(math.log(a / first) / math.log(armijo.shrink))
-            last = a
-            new = PolicyAt(policy, new_pt, pt.theta + a * d)
+        first = 2 * last if rule == "gradient" and line_search == "armijo" else a0
+        new, a, used, failed = _line_step(lqr, policy, pt, d, line_search, first, armijo)
+        evals += used
+        if new is None:
+            reason = failed
+            break
+        last = a  # (read only by Armijo's next first trial)
         rec["step"].append(a)
         pt = new
     n = len(rec["cost"])

@@ -168,7 +168,8 @@ def _undetectable_unit_modes(lqr):
     lam, V = np.linalg.eig(A)
     tol = 100 * lqr.n * torch.finfo(lqr.dtype).eps
     q = max(np.linalg.norm(Q, 2), np.finfo(float).tiny)
-    return [complex(l) for l, v in zip(lam, V.T) if abs(abs(l) - 1) <= tol and np.linalg.norm(Q @ v) <= tol * q * np.linalg.norm(v)]
+    return [complex(z) for z, v in zip(lam, V.T)
+            if abs(abs(z) - 1) <= tol and np.linalg.norm(Q @ v) <= tol * q * np.linalg.norm(v)]
 
 
 def _hewer_from_witness(lqr, A, B, Q, t, steps=60):

@@ -71,9 +71,9 @@ def mp_optimal_gain(lqr, K0, dps=50, steps=40):
             T = mp.eye(n * n)
             for i in range(n):
                 for j in range(n):
-                    for k in range(n):
-                        for l in range(n):
-                            T[i * n + k, j * n + l] -= g * Acl[j, i] * Acl[l, k]
+                    for r in range(n):
+                        for s in range(n):
+                            T[i * n + r, j * n + s] -= g * Acl[j, i] * Acl[s, r]
             C = Q + K.T * R * K
             v = mp.lu_solve(T, mp.matrix([C[i, k] for i in range(n) for k in range(n)]))
             P = mp.matrix(n, n)
@@ -87,7 +87,10 @@ def mp_optimal_gain(lqr, K0, dps=50, steps=40):
 def mp_scalar_gain(lqr, dps=60):
     """K* of a scalar system from the closed form of the discounted DARE, in mpmath on the stored floats."""
     with mpmath.workdps(dps):
-        f = lambda t: mpmath.mpf(float(t.reshape(()).item()))
+
+        def f(t):
+            return mpmath.mpf(float(t.reshape(()).item()))
+
         g, A, B, q, r = mpmath.mpf(lqr.gamma), f(lqr.A), f(lqr.B), f(lqr.Q), f(lqr.R)
         a2, b2 = g * A**2, g * B**2  # (sqrt(gamma) A)^2, (sqrt(gamma) B)^2
         c1 = r * (1 - a2) - q * b2  # b2 p^2 + c1 p - q r = 0, the stabilizing (positive) root
@@ -98,17 +101,17 @@ def mp_scalar_gain(lqr, dps=60):
 def slow_mode_system(delta, seed=0, singular_sigma=False, gamma=0.9, unstable=None):
     """Issue 16, case 1: a slow mode ``1 - delta`` of sqrt(gamma) A that Q (and optionally the noise) does not see.
 
-    ``A = O diag(1 - delta, 0.5, -0.3) O' / sqrt(gamma)`` with a random
-    orthogonal O, B random 3 x 1, ``Q = O diag(0, 1, 1) O'``, R = 1,
+    ``A = U diag(1 - delta, 0.5, -0.3) U' / sqrt(gamma)`` with a random
+    orthogonal U, B random 3 x 1, ``Q = U diag(0, 1, 1) U'``, R = 1,
     ``Sigma0 = Sigma_w = I`` (or ``= Q`` with ``singular_sigma``). With
     ``unstable`` the mode -0.3 is replaced by that (unstable) eigenvalue, so
     the gain of interest is K*, not 0. Returns ``(lqr, K0 = 0)``.
     """
     rng = np.random.default_rng(seed)
-    O, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    U, _ = np.linalg.qr(rng.standard_normal((3, 3)))
     third = -0.3 if unstable is None else unstable
-    A = O @ np.diag([1 - delta, 0.5, third]) @ O.T / math.sqrt(gamma)
+    A = U @ np.diag([1 - delta, 0.5, third]) @ U.T / math.sqrt(gamma)
     B = rng.standard_normal((3, 1))
-    Q = O @ np.diag([0.0, 1.0, 1.0]) @ O.T
+    Q = U @ np.diag([0.0, 1.0, 1.0]) @ U.T
     S = Q if singular_sigma else np.eye(3)
     return LQR(A, B, Q, np.eye(1), S, S, gamma), torch.zeros(1, 3, dtype=torch.float64)

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import torch
 
+from atlas import CurvatureAtlas, curvature_atlas
 from conftest import make_lqr, rel_err
 from lqrlib import IllConditionedWarning, LQRInputError, systems, unvec
-from atlas import CurvatureAtlas, curvature_atlas
 
 K1 = np.linspace(-60, 1760, 40)
 K2 = np.linspace(-6, 88, 24)

@@ -35,7 +35,8 @@ def test_report_names_notebook_cell_and_error(tmp_path):
         "reading sources... book/pendulum\n"
         "\x1b[91m/repo/book/pendulum.ipynb: WARNING: Executing notebook failed: CellExecutionError\n"
         "Traceback ... [mystnb.exec]\x1b[39;49;00m\n"
-        f"\x1b[91m/repo/book/pendulum.ipynb: WARNING: Notebook exception traceback saved in: {report} [mystnb.exec]\x1b[39;49;00m\n"
+        "\x1b[91m/repo/book/pendulum.ipynb: WARNING: Notebook exception traceback saved in: "
+        f"{report} [mystnb.exec]\x1b[39;49;00m\n"
         "/repo/book/lqr.ipynb:12: WARNING: unknown document: 'nowhere'\n"
         "build finished with problems, 3 warnings.\n"
     )

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-import protocols
-
 import harness
+import protocols
 from lqrlib import systems
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from lqrlib.optimizers import hewer_update

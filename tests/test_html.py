@@ -152,7 +152,8 @@ _PROSE = [
     (re.compile(r"(?<![\w./])\d\.\d{7,}"), "a number with 8+ digits in the prose"),
     (re.compile(r"\bnp\.float64\(|\btensor\("), "a raw repr in the prose"),
 ]
-_PLUMBING = re.compile(r"^\s*(glue\(|assert\b|torch\.set_num_threads|np\.random\.seed|torch\.manual_seed)", re.MULTILINE)
+_PLUMBING = re.compile(
+    r"^\s*(glue\(|assert\b|torch\.set_num_threads|np\.random\.seed|torch\.manual_seed)", re.MULTILINE)
 _DOCSTRING = re.compile(r"^\s*(Parameters|Returns|Raises)\n\s*-{4,}", re.MULTILINE)
 _DIFFICULTY = re.compile(r"\((\u2605{1,3})\)\s*\)?\s*$")
 
@@ -170,9 +171,18 @@ def _static_problems(page):
         return [] if (page.parent / redirect.group(1)).is_file() else [
             f"redirects to a missing page: {redirect.group(1)}"]
     soup = BeautifulSoup(html, "html.parser")
-    bad = []
+    bad = _link_problems(soup, page)
+    if not _is_chapter(page) and page.stem != "index":
+        return bad
     main = soup.find("main") or soup.body or soup
-    # --- links and anchors
+    for check in (_prose_problems, _output_problems, _code_problems, _exercise_problems, _heading_problems):
+        bad += check(main)
+    return list(dict.fromkeys(bad))
+
+
+def _link_problems(soup, page):
+    """Links to missing files, or to missing anchors of the book's pages."""
+    bad = []
     for a in soup.find_all("a", href=True):
         url = urllib.parse.urlsplit(a["href"])
         if url.scheme or url.netloc:
@@ -188,9 +198,14 @@ def _static_problems(page):
             ids = _ids_of(target)
             if frag not in ids:
                 bad.append(f"link to a missing anchor: {a['href']}")
-    if not _is_chapter(page) and page.stem != "index":
-        return bad
-    # --- raw TeX / Markdown in the text (math is in span/div.math, code in pre)
+    return bad
+
+
+def _prose_problems(main):
+    """Raw TeX / Markdown in the text (math is in span/div.math, code in pre)."""
+    from bs4 import BeautifulSoup
+
+    bad = []
     prose = BeautifulSoup(str(main), "html.parser")
     for el in prose.select("pre, code, script, style, .math, .cell_output, .highlight, math, "
                            ".headerlink, .toctree-wrapper"):
@@ -200,7 +215,12 @@ def _static_problems(page):
         m = pat.search(text)
         if m:
             bad.append(f"{what}: ...{text[max(0, m.start() - 40):m.end() + 40].strip()!r}...")
-    # --- outputs
+    return bad
+
+
+def _output_problems(main):
+    """stderr blocks, raw Markdown tables and raw reprs in the cells' outputs."""
+    bad = []
     for out in main.select(".cell_output .output.stderr, .cell_output .stderr"):
         bad.append(f"stderr output block: {_text(out).strip()[:100]!r}")
     for out in main.select(".cell_output"):
@@ -213,7 +233,12 @@ def _static_problems(page):
             m = pat.search(t)
             if m:
                 bad.append(f"output has {what}: {t[max(0, m.start() - 30):m.end() + 30].strip()!r}")
-    # --- visible code
+    return bad
+
+
+def _code_problems(main):
+    """Visible code: long cells, plumbing, cells outside their solution, docstrings shown."""
+    bad = []
     for cell in main.select("div.cell"):
         prev = cell.find_previous_sibling()
         if prev is not None and ("solution" in prev.get("class", []) or "dropdown" in prev.get("class", [])):
@@ -233,7 +258,12 @@ def _static_problems(page):
     for block in main.select("div.highlight pre"):
         if block.find_parent(class_="cell") is None and _DOCSTRING.search(_text(block)):
             bad.append(f"library code shown with its docstring: {_text(block).strip()[:60]!r}")
-    # --- exercises
+    return bad
+
+
+def _exercise_problems(main):
+    """Exercises and solutions that are not sphinx-exercise's, or lack a label or a difficulty."""
+    bad = []
     for p in main.select("p"):
         strong = p.find(["strong", "b"])
         if strong is not None and p.contents and p.contents[0] == strong and \
@@ -248,10 +278,13 @@ def _static_problems(page):
             bad.append(f"exercise without an `ex-<chapter>-<short>` label: {title!r}")
         if not _DIFFICULTY.search(title):
             bad.append(f"exercise title without a (★)/(★★)/(★★★) suffix: {title!r}")
-    # --- headings
-    for h in main.select("h4, h5, h6"):
-        bad.append(f"heading {h.name} (more than 3 levels): {h.get_text(' ', strip=True)[:60]!r}")
-    return list(dict.fromkeys(bad))
+    return bad
+
+
+def _heading_problems(main):
+    """Headings deeper than three levels."""
+    return [f"heading {h.name} (more than 3 levels): {h.get_text(' ', strip=True)[:60]!r}"
+            for h in main.select("h4, h5, h6")]
 
 
 _IDS = {}
@@ -378,7 +411,8 @@ _INSPECT = r"""
   // ask checkVisibility and look for a closed <details> around the element
   const visible = e => { const b = e.getBoundingClientRect(); return b.width > 0 && b.height > 0 &&
                          getComputedStyle(e).visibility !== 'hidden' && !e.closest('details:not([open])') &&
-                         (!e.checkVisibility || e.checkVisibility({opacityProperty: true, visibilityProperty: true})); };
+                         (!e.checkVisibility ||
+                          e.checkVisibility({opacityProperty: true, visibilityProperty: true})); };
   const short = e => (e.innerText || e.textContent || '').replace(/\s+/g, ' ').trim().slice(0, 70);
   const main = document.querySelector('main') || document.body || document.documentElement;
 
@@ -393,7 +427,8 @@ _INSPECT = r"""
   // open every dropdown / toggle so hidden code and figures are measured too
   main.querySelectorAll('details').forEach(d => d.open = true);
   main.querySelectorAll('.toggle-hidden').forEach(e => e.classList.remove('toggle-hidden'));
-  main.querySelectorAll('.dropdown.toggle-hidden, .admonition.toggle-hidden').forEach(e => e.classList.remove('toggle-hidden'));
+  main.querySelectorAll('.dropdown.toggle-hidden, .admonition.toggle-hidden')
+    .forEach(e => e.classList.remove('toggle-hidden'));
   await new Promise(r => setTimeout(r, 100));
   const imgs = [...document.images];
   await Promise.all(imgs.map(i => i.complete ? null : new Promise(r => { i.onload = i.onerror = r; })));
@@ -543,39 +578,64 @@ def _image_problems(images, width):
             continue  # icons of the theme; figures are wider
         path = Path(urllib.parse.unquote(urllib.parse.urlsplit(src).path))
         if path.suffix.lower() == ".svg":
-            res = _svg_min_text(path)
-            if res is None:
-                continue
-            smallest, vbw, _ntext, glyph_paths = res
-            if glyph_paths:
-                bad.append(f"SVG figure {name} has its text as paths: set svg.fonttype = 'none' (bookstyle.use())")
-            elif smallest and vbw:
-                px = smallest * im["shown"] / vbw
-                if px < MIN_FIGURE_TEXT_PX - 1e-6:
-                    bad.append(f"figure text {px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): "
-                               f"{name} ({smallest:g} units in a {vbw:g}-unit-wide SVG shown {im['shown']:.0f} px wide)")
+            bad += _svg_problems(path, im, name, width)
         elif path.suffix.lower() in (".png", ".jpg", ".jpeg"):
-            ratio = im["shown"] / im["natural"]
-            dpi = 100.0
-            try:
-                from PIL import Image
+            bad += _png_problems(path, im, name, width)
+    return bad
 
-                with Image.open(path) as pil:
-                    dpi = float((pil.info.get("dpi") or (100.0,))[0]) or 100.0
-            except (ImportError, OSError, ValueError, TypeError):
-                dpi = 100.0  # no PIL or an odd file: assume matplotlib's 100 dpi
-            px = PNG_ASSUMED_PT * dpi / 72 * ratio
-            if px < MIN_FIGURE_TEXT_PX:
-                bad.append(f"figure text ~{px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): {name} "
-                           f"is {im['natural']} px at {dpi:g} dpi shown {im['shown']:.0f} px wide (use SVG)")
-            if width == WIDTHS[0] and ratio > 0.55:
-                bad.append(f"PNG {name} is not sharp on HiDPI screens ({im['natural']} px shown "
-                           f"{im['shown']:.0f} px wide; use SVG or a 2x PNG)")
+
+def _svg_problems(path, im, name, width):
+    """An SVG figure's text as paths, or too small on screen."""
+    res = _svg_min_text(path)
+    if res is None:
+        return []
+    smallest, vbw, _ntext, glyph_paths = res
+    if glyph_paths:
+        return [f"SVG figure {name} has its text as paths: set svg.fonttype = 'none' (bookstyle.use())"]
+    if smallest and vbw:
+        px = smallest * im["shown"] / vbw
+        if px < MIN_FIGURE_TEXT_PX - 1e-6:
+            return [f"figure text {px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): "
+                    f"{name} ({smallest:g} units in a {vbw:g}-unit-wide SVG shown "
+                    f"{im['shown']:.0f} px wide)"]
+    return []
+
+
+def _png_problems(path, im, name, width):
+    """A raster figure's text too small on screen (at its dpi), or not sharp on HiDPI screens."""
+    bad = []
+    ratio = im["shown"] / im["natural"]
+    dpi = 100.0
+    try:
+        from PIL import Image
+
+        with Image.open(path) as pil:
+            dpi = float((pil.info.get("dpi") or (100.0,))[0]) or 100.0
+    except (ImportError, OSError, ValueError, TypeError):
+        dpi = 100.0  # no PIL or an odd file: assume matplotlib's 100 dpi
+    px = PNG_ASSUMED_PT * dpi / 72 * ratio
+    if px < MIN_FIGURE_TEXT_PX:
+        bad.append(f"figure text ~{px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): {name} "
+                   f"is {im['natural']} px at {dpi:g} dpi shown {im['shown']:.0f} px wide (use SVG)")
+    if width == WIDTHS[0] and ratio > 0.55:
+        bad.append(f"PNG {name} is not sharp on HiDPI screens ({im['natural']} px shown "
+                   f"{im['shown']:.0f} px wide; use SVG or a 2x PNG)")
     return bad
 
 
 def _browser_problems(info, events, width):
     wide_screen = width == WIDTHS[0]
+    bad = _math_problems(info, wide_screen) + _pre_problems(info, wide_screen)
+    for s in info["openSolutionOutputs"]:
+        bad.append(f"solution output visible without opening the dropdown: {s!r}")
+    bad += _image_problems(info["images"], width)
+    bad += _layout_problems(info, wide_screen)
+    bad += _event_problems(events)
+    return bad
+
+
+def _math_problems(info, wide_screen):
+    """MathJax that typeset nothing or failed, raw TeX, equations that overlap or do not fit."""
     bad = []
     if info["hasMath"] and info["typeset"] == 0:
         bad.append("has math but MathJax typeset nothing")
@@ -593,16 +653,26 @@ def _browser_problems(info, events, width):
                 bad.append(f"display equation wider than the column ({m['need']} > {m['width']} px): "
                            f"break it with aligned/split: {m['text']!r}")
             elif not (m["scrolls"] and m["cue"]):
-                bad.append(f"display equation clipped with no scroll cue ({m['need']} > {m['width']} px): {m['text']!r}")
+                bad.append(f"display equation clipped with no scroll cue ({m['need']} > {m['width']} px): "
+                           f"{m['text']!r}")
+    return bad
+
+
+def _pre_problems(info, wide_screen):
+    """Code and output blocks wider than their box (on a phone: without a scroll cue)."""
+    bad = []
     for p in info["pres"]:
         if p["over"] > 1:
             if wide_screen:
                 bad.append(f"{p['where']} line wider than its box ({p['need']} > {p['width']} px): {p['text']!r}")
             elif not (p["scrolls"] and p["cue"]):
                 bad.append(f"{p['where']} block cut off with no scroll cue: {p['text']!r}")
-    for s in info["openSolutionOutputs"]:
-        bad.append(f"solution output visible without opening the dropdown: {s!r}")
-    bad += _image_problems(info["images"], width)
+    return bad
+
+
+def _layout_problems(info, wide_screen):
+    """Sideways scrolling, wide tables, extra search boxes, a dark mode."""
+    bad = []
     if info["pageWidth"] > info["viewWidth"] + 1:
         bad.append(f"page scrolls sideways: {info['pageWidth']} px wide in a {info['viewWidth']} px window")
     if wide_screen:
@@ -614,6 +684,12 @@ def _browser_problems(info, events, width):
         bad.append("the dark-mode switch is visible (the book is light only: book.css)")
     if info["theme"] not in ("", "light"):
         bad.append(f"page is in {info['theme']!r} mode (the book is light only)")
+    return bad
+
+
+def _event_problems(events):
+    """Script and console errors, and requests that leave file://."""
+    bad = []
     for ev in events:
         method, params = ev.get("method"), ev.get("params", {})
         if method == "Runtime.exceptionThrown":

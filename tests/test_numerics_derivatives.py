@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import ORDINARY, no_warning, recorded, slow_mode_system
 
 from lqrlib import IllConditionedWarning, accuracy, conditioning, systems
 from lqrlib.linalg import warn_rtol
+from numerics_helpers import ORDINARY, no_warning, recorded, slow_mode_system
 
 QUANTITIES = ("cost", "grad", "hessian", "hvp")
 

@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import ORDINARY, no_warning, recorded, rel
 
 from lqrlib import IllConditionedWarning, accuracy, conditioning, systems
 from lqrlib.linalg import kron, vec, warn_rtol
+from numerics_helpers import ORDINARY, no_warning, recorded, rel
 
 
 def _near_boundary_30():

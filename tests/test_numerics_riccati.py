@@ -13,7 +13,6 @@ import warnings
 
 import numpy as np
 import pytest
-from numerics_helpers import I2, ORDINARY, mp_optimal_gain, mp_scalar_gain, no_warning
 
 from lqrlib import (
     LQR,
@@ -29,6 +28,7 @@ from lqrlib.riccati import (
     uncontrollable_modes,
     value_iteration,
 )
+from numerics_helpers import I2, ORDINARY, mp_optimal_gain, mp_scalar_gain, no_warning
 
 # -- issue 10, case 3: value iteration that converges to a non-stabilizing solution ------
 
@@ -79,7 +79,8 @@ class TestExpensiveControl:
         assert float(np.abs(K.numpy() - ref).max()) <= 1e-9 * float(np.abs(ref).max())
         # the same problem scaled (Q / R, R = 1) has the same gain
         scaled = LQR(np.diag([1.2, 0.5]), B, I2 / R, [[1.0]], I2, I2, 0.9)
-        np.testing.assert_allclose(scaled.optimal_gain().numpy(), K.numpy(), rtol=1e-8, atol=1e-10 * float(K.abs().max()))
+        np.testing.assert_allclose(scaled.optimal_gain().numpy(), K.numpy(), rtol=1e-8,
+                                   atol=1e-10 * float(K.abs().max()))
 
     def test_inaccurate_solver_is_named(self):
         """random_system(30, 1, 1): scipy's DARE is far off and no Hewer step can repair it."""

@@ -13,20 +13,20 @@ import warnings
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import I2, ORDINARY, no_warning, rel
 
 from lqrlib import (
-    accuracy,
     LQR,
     IllConditionedWarning,
     LQRInputError,
     NotStabilizingError,
     SteinSolver,
+    accuracy,
     conditioning,
     structured,
     systems,
 )
 from lqrlib.linalg import ERROR_FACTOR, solve_stein_kronecker, stability_margin, warn_rtol
+from numerics_helpers import I2, ORDINARY, no_warning, rel
 
 # -- issue 10, case 1: stabilizing gains that doubling cannot handle ----------------------
 
@@ -56,7 +56,8 @@ class TestNonNormalClosedLoops:
         # K* itself is judged ill-conditioned (closed-loop Stein condition ~1e15 at K*): issue 16, case 4
         with pytest.warns(IllConditionedWarning, match=r"K\* with an estimated relative forward error"):
             K_star = lqr.optimal_gain()
-        D = torch.randn(K_star.shape, generator=torch.Generator().manual_seed(100 * seed + direction), dtype=torch.float64)
+        gen = torch.Generator().manual_seed(100 * seed + direction)
+        D = torch.randn(K_star.shape, generator=gen, dtype=torch.float64)
         lo, hi = 0.0, 1e-6  # bisect t so that the spectral radius is 0.967
         for _ in range(60):
             mid = (lo + hi) / 2
@@ -126,7 +127,8 @@ class TestEigenbasisThreshold:
 
     def test_cond_limit_per_dtype(self):
         assert structured.cond_limit(torch.float64) == structured.COND_MAX == 1e4
-        assert structured.cond_limit(torch.float32) * torch.finfo(torch.float32).eps == pytest.approx(structured.EIG_RTOL)
+        eps32 = torch.finfo(torch.float32).eps
+        assert structured.cond_limit(torch.float32) * eps32 == pytest.approx(structured.EIG_RTOL)
 
     @pytest.mark.parametrize("l1, l2, c", [(0.7, 0.7003, 1.0), (0.6, 0.6002, 0.5), (0.8, 0.8005, 2.0)])
     def test_nearly_defective_float32(self, l1, l2, c):
@@ -199,7 +201,8 @@ class TestIllConditionedWarning:
 
     def test_message(self):
         lqr, K = accuracy.margin_system(1e-12, n=3, seed=1)
-        with pytest.warns(IllConditionedWarning, match=r"relative error up to about .* in torch\.float64 \(bound 1e-06"):
+        match = r"relative error up to about .* in torch\.float64 \(bound 1e-06"
+        with pytest.warns(IllConditionedWarning, match=match):
             lqr.cost(K)
 
     @pytest.mark.parametrize("name", list(ORDINARY))

@@ -20,11 +20,11 @@ import math
 import numpy as np
 import pytest
 import torch
-from conftest import make_lqr, make_stabilizing_gain
-from numerics_helpers import recorded, slow_mode_system
 
+from conftest import make_lqr, make_stabilizing_gain
 from lqrlib import LQR, accuracy, conditioning, structured, systems
 from lqrlib.linalg import warn_rtol
+from numerics_helpers import recorded, slow_mode_system
 
 ROUNDING = 1 - 1e-9
 WHAT = ("E", "grad", "hessian")

@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from numerics_helpers import I2, no_warning
 
 from lqrlib import LQR, LQRInputError
+from numerics_helpers import I2, no_warning
 
 A0 = np.diag([0.0, 0.99])
 S0 = np.diag([0.0, 1.0])
@@ -29,9 +29,9 @@ class TestScaleFreeValidation:
             LQR(A0, B0, I2 * c, [[c]], np.diag([1e12, -50.0]), S0, 0.9)
 
     def test_rotated_negative_eigenvalue_refused(self):
-        O, _ = np.linalg.qr(np.random.default_rng(0).standard_normal((2, 2)))
+        U, _ = np.linalg.qr(np.random.default_rng(0).standard_normal((2, 2)))
         with pytest.raises(LQRInputError, match="Q must be positive semidefinite"):
-            LQR(A0, B0, O @ np.diag([1e12, -1.0]) @ O.T, [[1.0]], S0, S0, 0.9)
+            LQR(A0, B0, U @ np.diag([1e12, -1.0]) @ U.T, [[1.0]], S0, S0, 0.9)
 
     @pytest.mark.parametrize("c", [1e-12, 1.0, 1e12])
     def test_asymmetry_relative_to_own_norm(self, c):
@@ -44,7 +44,8 @@ class TestScaleFreeValidation:
         lqr = LQR(A0, B0, I2, R, S0, S0, 0.9)
         rescaled = LQR(A0, B0, I2 / r, [[1.0]], S0, S0, 0.9)
         with no_warning():
-            np.testing.assert_allclose(float(lqr.cost(np.zeros((1, 2)))) / r, float(rescaled.cost(np.zeros((1, 2)))), rtol=1e-12)
+            K0 = np.zeros((1, 2))
+            np.testing.assert_allclose(float(lqr.cost(K0)) / r, float(rescaled.cost(K0)), rtol=1e-12)
 
     def test_badly_scaled_diagonal_R_accepted(self):
         lqr = LQR(A0, I2, I2, np.diag([1e6, 1e-5]), S0, S0, 0.9)

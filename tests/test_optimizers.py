@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import LQRInputError, NotStabilizingError, PolicyPoint
+from lqrlib import LQRInputError, NotStabilizingError, PolicyPoint, systems
 from lqrlib.linalg import vec
 from lqrlib.optimizers import (
     DEFAULT_INITIAL_STEP,
@@ -31,7 +31,6 @@ from lqrlib.optimizers import (
     run,
     solve_direction,
 )
-from lqrlib import systems
 from lqrlib.systems import pendulum, random_system, scalar
 
 F64 = torch.float64

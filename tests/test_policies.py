@@ -1,10 +1,13 @@
 """Structured linear policies K(theta): pullbacks, reductions, optimizers, baselines, bad input."""
 
 import math
+
 import numpy as np
 import pytest
 import torch
 
+from atlas import curvature_atlas  # the book's one gain grid (book/atlas.py)
+from baselines import minimize  # the book's scipy baselines (book/baselines.py)
 from lqrlib import (
     LQR,
     LQRInputError,
@@ -12,8 +15,6 @@ from lqrlib import (
     NotStabilizingError,
     systems,
 )
-from atlas import curvature_atlas  # the book's one gain grid (book/atlas.py)
-from baselines import minimize  # the book's scipy baselines (book/baselines.py)
 from lqrlib.linalg import vec
 from lqrlib.policies import (
     LinearPolicy,

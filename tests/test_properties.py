@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import torch
-from hypothesis import given
-from hypothesis import strategies as st
+from hypothesis import given, strategies as st
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
 from lqrlib import unvec, vec
@@ -37,7 +36,10 @@ def directions(lqr, seed, k=1):
 @given(landscapes())
 def test_grad_matches_autograd(case):
     lqr, K = case
-    f = lambda th: lqr.cost(unvec(th, lqr.m, lqr.n))  # noqa: E731
+
+    def f(th):
+        return lqr.cost(unvec(th, lqr.m, lqr.n))
+
     g_ad = torch.autograd.functional.jacobian(f, vec(K))
     assert rel_err(lqr.grad(K), g_ad) < 1e-10
 
@@ -45,7 +47,10 @@ def test_grad_matches_autograd(case):
 @given(landscapes(), st.sampled_from(["structured", "kronecker"]))
 def test_hessian_matches_autograd_for_both_backends(case, backend):
     lqr, K = case
-    f = lambda th: lqr.cost(unvec(th, lqr.m, lqr.n))  # noqa: E731
+
+    def f(th):
+        return lqr.cost(unvec(th, lqr.m, lqr.n))
+
     H_ad = torch.autograd.functional.hessian(f, vec(K))
     assert rel_err(lqr.hessian(K, backend), H_ad) < 1e-8
 

@@ -12,9 +12,15 @@ import scipy.linalg
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import BACKENDS, LQR
-from lqrlib import systems
-from lqrlib.riccati import is_stabilizable, optimal_gain, riccati_gain, riccati_residual, riccati_solution, value_iteration
+from lqrlib import BACKENDS, LQR, systems
+from lqrlib.riccati import (
+    is_stabilizable,
+    optimal_gain,
+    riccati_gain,
+    riccati_residual,
+    riccati_solution,
+    value_iteration,
+)
 
 # Every pair of levels of (n, m, gamma, rho) appears in some case (an L9
 # orthogonal array, rho's third column level folded onto its first): 9 cases

@@ -19,8 +19,7 @@ import pytest
 import torch
 
 import sample_efficiency as SE  # the book's protocol module (book/ is on sys.path, tests/conftest.py)
-from lqrlib import LQR, LQRInputError, NotStabilizingError, systems
-from lqrlib import sampling as S
+from lqrlib import LQR, LQRInputError, NotStabilizingError, sampling as S, systems
 from lqrlib.linalg import vec
 
 SEEDS = range(12)

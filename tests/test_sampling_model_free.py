@@ -18,8 +18,7 @@ import pytest
 import torch
 
 import sample_efficiency as SE  # the book's protocol module (book/ is on sys.path, tests/conftest.py)
-from lqrlib import LQRInputError, systems
-from lqrlib import sampling as S
+from lqrlib import LQRInputError, sampling as S, systems
 from lqrlib.linalg import unvec
 
 ALLOWED = ("reset", "step", "n", "m", "gamma", "dtype", "device")

@@ -640,7 +640,10 @@ def test_synthetic_ground_motion_properties():
     np.testing.assert_array_equal(a, a2)
     assert not np.array_equal(a, systems.synthetic_ground_motion(seed=2)[1])
     # envelope: quiet at the start and after the decay, strongest in the strong-motion phase
-    rms = lambda lo, hi: float(np.sqrt(np.mean(a[(t >= lo) & (t < hi)] ** 2)))
+
+    def rms(lo, hi):
+        return float(np.sqrt(np.mean(a[(t >= lo) & (t < hi)] ** 2)))
+
     assert rms(0, 0.5) < 0.2 * rms(2, 10) and rms(17, 20) < 0.2 * rms(2, 10)
     # Kanai-Tajimi: the spectrum of the strong phase is centred near omega_g / (2 pi) = 2.5 Hz
     seg = a[(t >= 2) & (t < 10)]

@@ -207,7 +207,8 @@ def test_not_gamma_stabilizing(fn, backend):
     lqr = build()
     K = unstable_gain(lqr)
     args = (K, np.ones((M, N)), backend) if fn == "hvp" else (K, backend)
-    with pytest.raises(NotStabilizingError, match=r"K is not gamma-stabilizing: rho\(sqrt\(gamma\) \(A - B K\)\) = .*expected < 1"):
+    match = r"K is not gamma-stabilizing: rho\(sqrt\(gamma\) \(A - B K\)\) = .*expected < 1"
+    with pytest.raises(NotStabilizingError, match=match):
         getattr(lqr, fn)(*args)
     assert lqr.is_stabilizing(K) is False
 
@@ -273,7 +274,8 @@ def test_kronecker_refuses_huge_n(monkeypatch):
     # n = 3: T is 9 x 9 float64 = 648 bytes
     monkeypatch.setattr(kronecker, "MAX_BYTES", 600)
     for fn in (lqr.cost, lqr.value_matrix, lqr.state_covariance, lqr.hessian, lqr.transition_term):
-        with pytest.raises(LQRInputError, match=r"backend='kronecker' would form a 9 x 9 matrix.*for n = 3; expected at most"):
+        with pytest.raises(LQRInputError,
+                           match=r"backend='kronecker' would form a 9 x 9 matrix.*for n = 3; expected at most"):
             fn(K)
     # the structured path is unaffected
     assert math.isfinite(float(lqr.cost(K, backend="structured")))

@@ -11,7 +11,6 @@ from .._validation import check_gamma, check_positive_float, check_positive_int
 from ..errors import LQRInputError
 from ._common import _make_lqr, _per_story, zoh
 
-
 #: Units of the building's state and input (see :func:`shear_building_model`).
 BUILDING_UNITS = {
     "drift": "cm",

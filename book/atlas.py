@@ -191,10 +191,11 @@ def curvature_atlas(lqr, k1, k2, policy=None):
 
     Notes
     -----
-    Each grid point is judged by :meth:`lqrlib.LQR.at` (or
-    :meth:`~lqrlib.policies.LinearPolicy.at`), whose stability decision
-    (:func:`lqrlib.linalg.gamma_stability`) marks the cell, so
-    ``stabilizing`` is ``discounted_radius < 1 - 4 n eps`` cell by cell;
+    One batched eigenvalue computation gives the radii; every cell inside
+    the set or within 1e-6 of its boundary is then judged by
+    :meth:`lqrlib.LQR.at` (or :meth:`~lqrlib.policies.LinearPolicy.at`),
+    whose stability decision (:func:`lqrlib.linalg.gamma_stability`) marks
+    the cell, so ``stabilizing`` is ``discounted_radius < 1 - 4 n eps`` cell by cell;
     stabilizing points are evaluated there (the closed forms of Eqs 8, 16,
     18, 19, 21-23), and the eigenvalues and Newton solves are batched at the
     end.
@@ -206,14 +207,18 @@ def curvature_atlas(lqr, k1, k2, policy=None):
     shape = (k2.size, k1.size)
     K1, K2 = np.meshgrid(k1, k2)
     theta = torch.as_tensor(np.stack([K1.ravel(), K2.ravel()], axis=1), dtype=lqr.dtype, device=lqr.device)
-    rho = np.full(K1.size, np.nan)
+    # one batched eigenvalue computation for the radii; a cell within 1e-6 of the boundary or inside
+    # is then judged by the point itself (lqrlib's one decision, lqrlib.linalg.gamma_stability), and
+    # a cell further out is unstable by any computation: no eigenvalue of these loops errs by 1e-6
+    Acl = lqr.A - lqr.B @ torch.stack([gain(t) for t in theta])
+    rho = (lqr.gamma**0.5 * torch.linalg.eigvals(Acl).abs().amax(-1)).cpu().numpy()
 
     idx, costs, hess, gn, grads, gn_dirs, ill = [], [], [], [], [], [], []
-    for i in range(K1.size):
-        try:  # the point's own decision (lqrlib.linalg.gamma_stability) marks the cell
+    for i in np.flatnonzero(rho < 1 + 1e-6):
+        try:
             pt, full_point = point(theta[i])
         except NotStabilizingError:
-            rho[i] = lqr.discounted_radius(gain(theta[i]))
+            rho[i] = lqr.discounted_radius(gain(theta[i]))  # the radius the decision saw
             continue
         rho[i] = full_point.discounted_radius
         with collect_ill_conditioned() as flagged:

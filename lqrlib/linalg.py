@@ -177,9 +177,10 @@ def gamma_stability(A, gamma):
 
     >>> import torch
     >>> from lqrlib.linalg import gamma_stability
-    >>> gamma_stability(torch.tensor([[2.0]], dtype=torch.float64), 0.25)
+    >>> A = torch.tensor([[2.0]], dtype=torch.float64)
+    >>> gamma_stability(A, 0.25)
     (False, 1.0)
-    >>> bool(gamma_stability(torch.tensor([[1.5]], dtype=torch.float64), 0.25)[0])
+    >>> bool(gamma_stability(0.75 * A, 0.25)[0])
     True
     """
     rho = discounted_radius(A, gamma)

@@ -187,6 +187,14 @@ def gamma_stability(A, gamma):
     return rho < 1 - stability_margin(A.shape[-1], A.dtype), rho
 
 
+def _not_contraction(A, rho):
+    """The one message for a Stein operator that :func:`gamma_stability` refused."""
+    return (
+        f"sqrt(gamma) A is not a contraction: spectral radius {rho:.17g}, expected below "
+        f"1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
+    )
+
+
 def _check_stein_rhs(A, C):
     n = A.shape[0]
     if not isinstance(C, torch.Tensor) or C.dim() < 2 or tuple(C.shape[-2:]) != (n, n):
@@ -403,10 +411,7 @@ class SteinSolver:
         if radius is None:
             stable, radius = gamma_stability(A, gamma)
             if not stable:
-                raise NotStabilizingError(
-                    f"sqrt(gamma) A is not a contraction: spectral radius {radius:.17g}, expected below "
-                    f"1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
-                )
+                raise NotStabilizingError(_not_contraction(A, radius))
         self.A, self.gamma, self._radius = A, gamma, float(radius)
         eps = torch.finfo(A.dtype).eps
         self._bound = math.inf
@@ -578,11 +583,7 @@ def solve_stein_kronecker(A, C, gamma, adjoint=False):
     _check_stein_rhs(A, C)
     stable, rho = gamma_stability(A, gamma)
     if not stable:
-        raise NotStabilizingError(
-            "sqrt(gamma) A must be a contraction for a unique PSD solution; spectral radius "
-            f"{rho:.17g}, expected below 1 - {stability_margin(A.shape[0], A.dtype):.2g} "
-            "(lqrlib.linalg.gamma_stability)"
-        )
+        raise NotStabilizingError(_not_contraction(A, rho))
     n = A.shape[-1]
     At = A.mT if adjoint else A
     T = torch.eye(n * n, dtype=A.dtype, device=A.device) - gamma * kron(At, At)

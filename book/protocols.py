@@ -27,8 +27,9 @@ from harness import (
     relative_error,
     stabilizing_draws,
 )
-from lqrlib import BACKENDS, PolicyPoint, fuzz, systems
+from lqrlib import PolicyPoint, fuzz, systems
 from lqrlib._validation import check_positive_float, check_positive_int
+from lqrlib.backends import BACKENDS
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from lqrlib.linalg import unvec, vec
 from lqrlib.optimizers import direction, run

@@ -28,12 +28,12 @@ from .errors import (
     NotStabilizingError,
     RiccatiAccuracyError,
 )
-from .linalg import SteinSolver, commutation, solve_stein, solve_stein_kronecker, spectral_radius, unvec, vec
-from .lqr import BACKENDS, LQR, PolicyPoint
+from .linalg import SteinSolver, commutation, gamma_stability, solve_stein, unvec, vec
+from .lqr import LQR, PolicyPoint
+from .response import closed_loop_response
 
 __all__ = [
     "LQR",
-    "BACKENDS",
     "PolicyPoint",
     "LQRInputError",
     "NotStabilizingError",
@@ -43,10 +43,10 @@ __all__ = [
     "SteinSolver",
     "commutation",
     "solve_stein",
-    "solve_stein_kronecker",
-    "spectral_radius",
+    "gamma_stability",
     "unvec",
     "vec",
+    "closed_loop_response",
 ]
 
 __version__ = "0.1.0"

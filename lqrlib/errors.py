@@ -9,19 +9,22 @@ accurate than the documented bound; its docstring states lqrlib's accuracy contr
 import contextlib
 import warnings
 
-__all__ = [
-    "LQRInputError",
-    "NotStabilizingError",
-    "NoStabilizingGainError",
-    "RiccatiAccuracyError",
-    "IllConditionedWarning",
-    "not_stabilizing_message",
-    "collect_ill_conditioned",
-]
+__all__ = ["LQRInputError", "NotStabilizingError", "NoStabilizingGainError", "RiccatiAccuracyError",
+           "IllConditionedWarning"]
 
 
 class LQRInputError(ValueError):
-    """An argument has the wrong shape, symmetry, definiteness or value."""
+    """An argument has the wrong shape, symmetry, definiteness or value.
+
+    Examples
+    --------
+    >>> from lqrlib import systems
+    >>> try:
+    ...     systems.pendulum().cost([[1.0]])
+    ... except LQRInputError as err:
+    ...     print(err)
+    K must have shape (1, 2), got (1, 1)
+    """
 
 
 class NotStabilizingError(LQRInputError):
@@ -32,6 +35,17 @@ class NotStabilizingError(LQRInputError):
 
     The discounted cost, its gradient and Hessians are infinite (or undefined)
     there, so lqrlib refuses to evaluate them instead of returning NaN.
+
+    Examples
+    --------
+    The pendulum's open loop is unstable:
+
+    >>> from lqrlib import systems
+    >>> try:
+    ...     systems.pendulum().cost([[0.0, 0.0]])
+    ... except NotStabilizingError as err:
+    ...     print(str(err)[:27])
+    K is not gamma-stabilizing:
     """
 
 
@@ -41,6 +55,18 @@ class NoStabilizingGainError(LQRInputError):
     Raised only when that is what the data say (an uncontrollable mode of
     ``sqrt(gamma) A`` on or outside the unit circle, judged relative to the
     data's scale), or when the Riccati equation has no stabilizing solution.
+
+    Examples
+    --------
+    No input reaches the unstable state ``x' = 2 x + 0 u + w``:
+
+    >>> from lqrlib import LQR
+    >>> lqr = LQR([[2.0]], [[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], gamma=0.9)
+    >>> try:
+    ...     lqr.optimal_gain()
+    ... except NoStabilizingGainError as err:
+    ...     print(str(err)[:43])
+    the system has no gamma-stabilizing gain: (
     """
 
 
@@ -52,6 +78,22 @@ class RiccatiAccuracyError(LQRInputError):
     non-stabilizing solution when Q leaves an unstable mode unobserved, and
     scipy's DARE loses digits when the input is very expensive). The message
     says which check failed and what to try.
+
+    Examples
+    --------
+    With ``Q = 0`` the unstable mode is unobserved; value iteration from
+    ``P = 0`` stays at the minimal solution ``P = 0``, whose gain ``K = 0`` does
+    not stabilize:
+
+    >>> from lqrlib import LQR
+    >>> lqr = LQR([[2.0]], [[1.0]], [[0.0]], [[1.0]], [[1.0]], [[1.0]], gamma=0.9)
+    >>> try:
+    ...     lqr.optimal_gain(solver="value_iteration")
+    ... except RiccatiAccuracyError as err:
+    ...     print(str(err)[:40])
+    value iteration converged to a Riccati s
+    >>> lqr.optimal_gain()  # the stabilizing solution
+    tensor([[1.4444]], dtype=torch.float64)
     """
 
 
@@ -95,6 +137,21 @@ class IllConditionedWarning(UserWarning):
     residual cannot replace. Estimates may be pessimistic; they are not meant
     to be below the error. The book's accuracy chapter measures errors
     against estimates on these problem families.
+
+    Examples
+    --------
+    A closed loop with a nearly unit discounted radius (``1 - 1e-9``) and
+    ``Q`` blind to it is warned about, not returned silently:
+
+    >>> import warnings
+    >>> from lqrlib import LQR
+    >>> lqr = LQR([[1 - 1e-9, 0.0], [0.0, 0.5]], [[0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0]], [[1.0]],
+    ...           [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]], gamma=1 - 1e-12)
+    >>> with warnings.catch_warnings(record=True) as caught:
+    ...     warnings.simplefilter("always")
+    ...     g = lqr.grad([[0.0, 0.1]])
+    >>> any(issubclass(w.category, IllConditionedWarning) for w in caught)
+    True
     """
 
 

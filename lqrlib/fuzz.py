@@ -29,8 +29,6 @@ import os
 import numpy as np
 import torch
 
-__all__ = ["ENV", "ULPS", "SEED", "perturb", "suspended"]
-
 #: The environment variable that switches the fuzz on (an integer seed).
 ENV = "LQRLIB_FUZZ_SEED"
 

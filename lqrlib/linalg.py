@@ -1,14 +1,7 @@
-"""Linear-algebra building blocks: vec/unvec, the commutation matrix, and
-Stein (discrete Lyapunov) solves.
+"""vec/unvec, the commutation matrix, lqrlib's one stability decision, and Stein solves.
 
-Conventions follow the paper: ``vec`` stacks the **columns** of a matrix, so
-for ``K`` of shape ``(m, n)`` the entry ``K[i, j]`` sits at ``theta[i + j*m]``
-and ``vec(A X B) = (B' kron A) vec(X)``.
-
-Stein solves go by doubling, with a backward-stable Schur fallback for
-strongly non-normal operators; :class:`SteinSolver` documents when its
-solves emit :class:`lqrlib.IllConditionedWarning` (the accuracy contract is
-stated in that class's docstring; :data:`WARN_RTOL` holds its bounds).
+``vec`` stacks the **columns** (the paper's convention): ``K[i, j]`` of an
+``(m, n)`` gain sits at ``theta[i + j*m]`` and ``vec(A X B) = (B' kron A) vec(X)``.
 """
 
 from __future__ import annotations
@@ -27,23 +20,7 @@ import torch
 from ._validation import check_positive_int, check_stein_operator
 from .errors import IllConditionedWarning, LQRInputError, NotStabilizingError
 
-__all__ = [
-    "vec",
-    "unvec",
-    "commutation",
-    "kron",
-    "spectral_radius",
-    "STABILITY_MARGIN",
-    "stability_margin",
-    "discounted_radius",
-    "gamma_stability",
-    "SteinSolver",
-    "WARN_RTOL",
-    "ERROR_FACTOR",
-    "warn_rtol",
-    "solve_stein",
-    "solve_stein_kronecker",
-]
+__all__ = ["vec", "unvec", "commutation", "gamma_stability", "SteinSolver", "solve_stein"]
 
 
 def vec(X):
@@ -58,6 +35,12 @@ def vec(X):
     -------
     torch.Tensor
         ``vec(X)`` with ``vec(X)[i + j*m] == X[i, j]``.
+
+    Examples
+    --------
+    >>> import torch
+    >>> vec(torch.tensor([[1, 2], [3, 4]]))
+    tensor([1, 3, 2, 4])
     """
     X = torch.as_tensor(X)
     if X.dim() < 2:
@@ -79,6 +62,13 @@ def unvec(theta, m, n):
     -------
     torch.Tensor
         The matrix ``K`` with ``vec(K) == theta``.
+
+    Examples
+    --------
+    >>> import torch
+    >>> unvec(torch.tensor([1, 3, 2, 4]), 2, 2)
+    tensor([[1, 2],
+            [3, 4]])
     """
     theta = torch.as_tensor(theta)
     if theta.dim() < 1 or theta.shape[-1] != m * n:
@@ -89,11 +79,7 @@ def unvec(theta, m, n):
 
 
 def kron(X, Y):
-    """Kronecker product ``X kron Y`` of two matrices.
-
-    Written with broadcasting because ``torch.kron`` rejects some transposed
-    views (e.g. a column vector's ``.mT``).
-    """
+    """``X kron Y``, by broadcasting (``torch.kron`` rejects some transposed views)."""
     (p, q), (r, s) = X.shape, Y.shape
     return (X[:, None, :, None] * Y[None, :, None, :]).reshape(p * r, q * s)
 
@@ -112,6 +98,13 @@ def commutation(m, n, dtype=torch.float64, device=None):
     -------
     torch.Tensor
         The ``(m*n, m*n)`` permutation matrix.
+
+    Examples
+    --------
+    >>> import torch
+    >>> X = torch.arange(6.0, dtype=torch.float64).reshape(2, 3)
+    >>> bool((commutation(2, 3) @ vec(X) == vec(X.mT)).all())
+    True
     """
     m, n = check_positive_int(m, "m"), check_positive_int(n, "n")
     idx = torch.arange(m * n, device=device)
@@ -144,20 +137,14 @@ def discounted_radius(A, gamma):
 def gamma_stability(A, gamma):
     """lqrlib's one decision whether ``sqrt(gamma) A`` is a contraction: ``(stable, rho)``.
 
-    ``stable`` is ``rho < 1 - STABILITY_MARGIN * n * eps`` with
-    ``rho = rho(sqrt(gamma) A)`` from ``torch.linalg.eigvals``. Every path of
-    lqrlib that asks whether a gain is gamma-stabilizing asks this function
-    (:meth:`lqrlib.LQR.is_stabilizing`, :class:`lqrlib.PolicyPoint`,
-    :class:`SteinSolver`, the line searches, grids and start draws through
-    them), so a point that was built can always be evaluated.
-
-    The margin (``4 n eps``, 2.7e-15 for n = 3 in float64) is the rounding
-    error of a computed eigenvalue of a well-conditioned matrix: a closed loop
-    exactly on the boundary ``|lambda| = 1 / sqrt(gamma)``, whose computed
-    radius lands within a few ulps of 1 on either side depending on the BLAS
-    and CPU, is judged not stabilizing on every machine. (Eigenvalues of a
-    nearly defective matrix can carry far larger errors; no margin makes a
-    decision there machine-independent, and none is claimed.)
+    ``stable`` is ``rho < 1 - STABILITY_MARGIN * n * eps``, ``rho = rho(sqrt(gamma) A)``
+    from ``torch.linalg.eigvals``. Every path of lqrlib that asks whether a gain
+    is gamma-stabilizing asks this function, so a point that was built can
+    always be evaluated. The margin (``4 n eps``) is the rounding error of a
+    computed eigenvalue of a well-conditioned matrix: a closed loop exactly on
+    the boundary, whose computed radius lands within a few ulps of 1 on either
+    side depending on the BLAS and CPU, is refused on every machine. (For a
+    nearly defective matrix no margin makes the decision machine-independent.)
 
     Parameters
     ----------
@@ -176,7 +163,6 @@ def gamma_stability(A, gamma):
     A closed loop exactly on the boundary, ``sqrt(0.25) * 2 = 1``, is refused:
 
     >>> import torch
-    >>> from lqrlib.linalg import gamma_stability
     >>> A = torch.tensor([[2.0]], dtype=torch.float64)
     >>> gamma_stability(A, 0.25)
     (False, 1.0)
@@ -327,47 +313,29 @@ class _SchurStein(torch.autograd.Function):
 class SteinSolver:
     """Solve ``X - gamma A X A' = C`` and its adjoint: doubling, or a Schur solve.
 
-    With ``F = sqrt(gamma) A`` the solution is ``X = sum_t F^t C F'^t``.
+    With ``F = sqrt(gamma) A``, ``X = sum_t F^t C F'^t``.
 
-    **Doubling (the default path).** Squared Smith doubling sums ``2^k`` terms
-    after ``k`` steps, ``X <- X + F_k X F_k'`` with ``F_{k+1} = F_k^2`` (Smith
-    1968), so a contraction ``rho(F) < 1`` needs only ``O(log(1 / (1 - rho)))``
-    steps. The powers ``F_k`` do not depend on ``C``: they are computed once
-    here and shared by every right-hand side (a batch of them costs two matrix
-    products per step and per matrix). Everything is plain matrix
-    multiplication, so it runs on any device and torch autograd differentiates
-    through it (to any order) without a custom rule.
+    * **Doubling** (default): Smith's (1968) squaring, ``X <- X + F_k X F_k'``,
+      ``F_{k+1} = F_k^2``, ``O(log(1 / (1 - rho)))`` steps. The powers are
+      computed once and shared by every right-hand side; everything is matrix
+      products, so it runs on any device and autograd differentiates through it
+      to any order.
+    * **Schur** (fallback): squaring is not backward stable for a strongly
+      non-normal ``F``. When a power has ``|F_k|_F^2 / n > eps^(-1/3)``
+      (1.7e5 in float64), or the powers do not decay within ``max_doublings``,
+      the complex Schur form ``A = U T U^H`` (LAPACK, float64, CPU) and ``n``
+      triangular solves (Kitagawa 1977) take over, in the input's dtype and
+      device, with the adjoint solve as autograd rule (differentiable again).
 
-    **Schur fallback.** Repeated squaring is not backward stable: for a
-    strongly non-normal ``F`` (transient growth ``max_t |F^t|`` large) the
-    rounding error of ``F_k^2`` is amplified and the powers may even stop
-    decaying although ``rho(F) < 1``. When a power has
-    ``|F_k|_F^2 / n > eps^(-1/3)`` (1.7e5 in float64, 2e2 in float32), or
-    the powers do not decay within ``max_doublings``, the solver switches
-    to the backward-stable
-    Bartels-Stewart/Kitagawa method: the complex Schur form ``A = U T U^H``
-    (scipy/LAPACK, on the CPU, in float64), then ``n`` triangular solves in
-    torch in the input's (complex) dtype on its device. Its autograd rule is
-    the adjoint Stein solve (a custom ``torch.autograd.Function`` whose
-    backward is differentiable again, so autograd Hessians work).
+    Stability is decided once, before either path, by :func:`gamma_stability`;
+    a solver that was built never refuses later.
 
-    **Stability** is decided once, before either path, by
-    :func:`gamma_stability` (lqrlib's one decision, with its margin); a
-    solver that was built solves, it never refuses later.
-
-    **Accuracy** (the contract is stated in :class:`lqrlib.IllConditionedWarning`).
-    :attr:`condition` estimates
-    ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (exact in the spectral norm on
-    symmetric right-hand sides, since ``T^{-1}`` is a positive map); it is
-    about ``1 / (1 - rho^2)`` for a normal ``F`` and at least
-    ``max_t |F^t|_2^2``. The relative error of what lqrlib computes from the
-    solves (cost, gradient, Hessian) is expected below
-    ``ERROR_FACTOR * condition * eps``; when that exceeds :func:`warn_rtol`
-    (the contract's bound for the dtype), the constructor emits
-    :class:`lqrlib.IllConditionedWarning` (see :meth:`check_conditioning`:
-    on the doubling path the check costs two vector norms per solve and no
-    extra solve; :attr:`condition` itself is computed only on request or on
-    the Schur path).
+    Accuracy (the contract is :class:`lqrlib.IllConditionedWarning`'s):
+    :attr:`condition` is ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (about
+    ``1 / (1 - rho^2)`` for a normal ``F``, at least ``max_t |F^t|_2^2``); the
+    values built on the solves carry a relative error below ``ERROR_FACTOR *
+    condition * eps``, and the solver warns when that exceeds
+    :func:`warn_rtol` (:meth:`check_conditioning`).
 
     Parameters
     ----------
@@ -376,19 +344,16 @@ class SteinSolver:
     gamma : float
         Discount factor; ``rho(sqrt(gamma) A) < 1`` is required.
     max_doublings : int, optional
-        Bound on the number of squarings (64 covers ``1 - rho`` down to
-        about ``1e-17``).
+        Bound on the number of squarings (64 covers ``1 - rho`` down to 1e-17).
     algorithm : {"auto", "doubling", "schur"}, optional
-        ``"auto"`` (default): doubling, with the Schur fallback described
-        above; ``"doubling"``: never fall back (raise instead); ``"schur"``:
-        always use the Schur solve.
+        Doubling with the Schur fallback (default), doubling only (raises
+        instead of falling back), or always Schur.
     warn : bool, optional
         Emit :class:`lqrlib.IllConditionedWarning` when the estimated error
         exceeds the bound (default True).
     radius : float, optional
-        ``rho(sqrt(gamma) A)`` when the caller has already judged ``A``
-        stable by :func:`gamma_stability` (as :class:`lqrlib.PolicyPoint`
-        does); the decision is then not taken again.
+        ``rho(sqrt(gamma) A)`` when the caller has already judged ``A`` stable
+        by :func:`gamma_stability` (as :class:`lqrlib.PolicyPoint` does).
 
     Attributes
     ----------
@@ -400,8 +365,21 @@ class SteinSolver:
     NotStabilizingError
         If ``sqrt(gamma) A`` is not a contraction by :func:`gamma_stability`.
     LQRInputError
-        With ``algorithm="doubling"``, if the powers do not decay (strong
-        transient growth; ``"auto"`` would take the Schur solve).
+        With ``algorithm="doubling"``, if the powers do not decay.
+
+    Examples
+    --------
+    One factorization, several right-hand sides:
+
+    >>> import torch
+    >>> A = torch.tensor([[0.5, 1.0], [0.0, 0.5]], dtype=torch.float64)
+    >>> solver = SteinSolver(A, 0.9)
+    >>> C = torch.eye(2, dtype=torch.float64)
+    >>> X = solver.solve(C)
+    >>> float((X - 0.9 * A @ X @ A.mT - C).abs().max()) < 1e-14
+    True
+    >>> solver.path
+    'doubling'
     """
 
     def __init__(self, A, gamma, max_doublings=64, algorithm="auto", warn=True, radius=None):
@@ -479,14 +457,12 @@ class SteinSolver:
     def check_conditioning(self):
         """Warn (:class:`lqrlib.IllConditionedWarning`) if the solves may miss the accuracy bound.
 
-        Called by the constructor (unless ``warn=False``). On the Schur path
-        the exact :attr:`condition` is computed and judged here. On the
-        doubling path the free upper bound ``prod_k (1 + |F_k|_F^2)`` rules a
-        warning out for many problems at no cost; otherwise every later solve is watched: its amplification
-        ``|X|_F / |C|_F``, a lower bound on :attr:`condition` that is close to
-        it for well-conditioned right-hand sides such as ``Sigma_eff``
-        (``sqrt(n) |X|_F / |C|_F`` is used, which bounds ``|X|_2 / |C|_2``), is
-        judged against the bound, and the first one over it warns.
+        Schur path: :attr:`condition` is computed and judged here. Doubling
+        path: the free bound ``prod_k (1 + |F_k|_F^2)`` rules a warning out for
+        most problems; otherwise each later solve is watched, its amplification
+        ``sqrt(n) |X|_F / |C|_F`` (a lower bound on :attr:`condition`, close to
+        it for right-hand sides like ``Sigma_eff``) judged, and the first one
+        over the bound warns.
         """
         eps = torch.finfo(self.A.dtype).eps
         bound = warn_rtol(self.A.dtype)
@@ -548,7 +524,7 @@ class SteinSolver:
         return self._solve(C, adjoint=True)
 
 
-def solve_stein(A, C, gamma, adjoint=False):
+def solve_stein(A, C, gamma, adjoint=False, algorithm="auto"):
     """Solve the Stein equation ``X - gamma A X A' = C`` (or ``X - gamma A' X A = C``).
 
     Parameters
@@ -561,24 +537,34 @@ def solve_stein(A, C, gamma, adjoint=False):
         Discount factor in (0, 1].
     adjoint : bool
         Solve the transposed equation ``X - gamma A' X A = C``.
+    algorithm : {"auto", "doubling", "schur", "kronecker"}
+        A :class:`SteinSolver` path, or ``"kronecker"``: the paper's literal
+        form ``(I - gamma A kron A) vec X = vec C``, a dense system of order
+        ``n^2`` (``O(n^6)``), for checking and small ``n``.
 
     Returns
     -------
     torch.Tensor
         The solution, shaped like ``C``.
+
+    Raises
+    ------
+    NotStabilizingError
+        If ``sqrt(gamma) A`` is not a contraction by :func:`gamma_stability`.
+
+    Examples
+    --------
+    >>> import torch
+    >>> A = torch.tensor([[0.5, 1.0], [0.0, 0.5]], dtype=torch.float64)
+    >>> C = torch.eye(2, dtype=torch.float64)
+    >>> X = solve_stein(A, C, 0.9)
+    >>> bool(torch.allclose(X, solve_stein(A, C, 0.9, algorithm="kronecker")))
+    True
     """
-    solver = SteinSolver(A, gamma)  # checks A and gamma
-    _check_stein_rhs(A, C)
-    return solver.solve_adjoint(C) if adjoint else solver.solve(C)
-
-
-def solve_stein_kronecker(A, C, gamma, adjoint=False):
-    """The same Stein equation solved literally, as ``(I - gamma A kron A) vec X = vec C``.
-
-    This is the paper's form (a dense system of order ``n^2``, ``O(n^6)``
-    work); it exists to check :func:`solve_stein` and to show the equations
-    as written.
-    """
+    if algorithm != "kronecker":
+        solver = SteinSolver(A, gamma, algorithm=algorithm)  # checks A, gamma and algorithm
+        _check_stein_rhs(A, C)
+        return solver.solve_adjoint(C) if adjoint else solver.solve(C)
     gamma = check_stein_operator(A, gamma)
     _check_stein_rhs(A, C)
     stable, rho = gamma_stability(A, gamma)

@@ -26,7 +26,7 @@ from .errors import LQRInputError, NotStabilizingError, not_stabilizing_message
 from .linalg import SteinSolver, discounted_radius, gamma_stability, unvec, vec
 from .riccati import optimal_gain
 
-__all__ = ["LQR", "PolicyPoint", "BACKENDS"]
+__all__ = ["LQR", "PolicyPoint"]
 
 
 def _check_backend(backend):
@@ -55,7 +55,7 @@ class LQR:
     gamma : float
         Discount factor in the open interval (0, 1).
     backend : {"structured", "kronecker"}, optional
-        Default implementation of the matrix equations (:data:`lqrlib.BACKENDS`;
+        Default implementation of the matrix equations (:data:`lqrlib.backends.BACKENDS`;
         see the module docstrings of :mod:`lqrlib.structured` and
         :mod:`lqrlib.kronecker`).
 

@@ -11,8 +11,6 @@ import torch
 
 from ._validation import as_tensor, check_finite, check_positive_int, check_shape
 
-__all__ = ["closed_loop_response"]
-
 
 def closed_loop_response(lqr, K, x0, steps, w=None):
     """Simulate the closed loop ``x_{t+1} = (A - B K) x_t + w_t`` for ``steps`` steps.
@@ -41,6 +39,16 @@ def closed_loop_response(lqr, K, x0, steps, w=None):
     ------
     LQRInputError
         For wrong shapes, non-finite entries or a non-positive ``steps``.
+
+    Examples
+    --------
+    The pendulum released from a tilt under its optimal gain:
+
+    >>> from lqrlib import systems
+    >>> lqr = systems.pendulum()
+    >>> x, u = closed_loop_response(lqr, lqr.optimal_gain(), [0.1, 0.0], steps=200)
+    >>> tuple(x.shape), tuple(u.shape), bool(x[-1].abs().max() < 1e-3)
+    ((201, 2), (200, 1), True)
     """
     K = lqr.as_gain(K)
     steps = check_positive_int(steps, "steps")

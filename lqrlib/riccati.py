@@ -26,19 +26,6 @@ from .errors import (
 )
 from .linalg import SteinSolver, gamma_stability
 
-__all__ = [
-    "is_stabilizable",
-    "optimal_gain",
-    "polish",
-    "residual_tolerance",
-    "riccati_gain",
-    "riccati_map_iterates",
-    "riccati_residual",
-    "riccati_solution",
-    "uncontrollable_modes",
-    "value_iteration",
-]
-
 
 def _np(t):
     return t.detach().cpu().numpy().astype(np.float64)

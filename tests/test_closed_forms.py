@@ -14,7 +14,8 @@ import pytest
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import BACKENDS, LQR, structured, unvec, vec
+from lqrlib import LQR, structured, unvec, vec
+from lqrlib.backends import BACKENDS
 
 # Every pair of levels of (n, m, gamma, rho) appears in some case (an L9
 # orthogonal array, rho's third column level folded onto its first): 9 cases

@@ -15,7 +15,6 @@ from lqrlib.linalg import (
     commutation,
     kron,
     solve_stein,
-    solve_stein_kronecker,
     spectral_radius,
     unvec,
     vec,
@@ -154,8 +153,8 @@ def test_stein_against_scipy_and_kronecker(n, gamma):
     ref_adj = torch.as_tensor(scipy.linalg.solve_discrete_lyapunov(s * A.numpy().T, C.numpy()))
     assert rel(solve_stein(A, C, gamma), ref) < 1e-11
     assert rel(solve_stein(A, C, gamma, adjoint=True), ref_adj) < 1e-11
-    assert rel(solve_stein_kronecker(A, C, gamma), ref) < 1e-11
-    assert rel(solve_stein_kronecker(A, C, gamma, adjoint=True), ref_adj) < 1e-11
+    assert rel(solve_stein(A, C, gamma, algorithm="kronecker"), ref) < 1e-11
+    assert rel(solve_stein(A, C, gamma, adjoint=True, algorithm="kronecker"), ref_adj) < 1e-11
 
 
 def test_stein_non_normal_contraction():
@@ -164,7 +163,7 @@ def test_stein_non_normal_contraction():
     C = torch.eye(2, dtype=torch.float64)
     X = solve_stein(A, C, 0.9)
     assert float(torch.linalg.norm(X - 0.9 * A @ X @ A.T - C)) <= 1e-11 * float(torch.linalg.norm(X))
-    assert rel(X, solve_stein_kronecker(A, C, 0.9)) < 1e-11
+    assert rel(X, solve_stein(A, C, 0.9, algorithm="kronecker")) < 1e-11
 
 
 def test_stein_batched_rhs():
@@ -176,10 +175,10 @@ def test_stein_batched_rhs():
     assert X.shape == Y.shape == (2, 3, n, n)
     for i in range(2):
         for j in range(3):
-            assert rel(X[i, j], solve_stein_kronecker(A, C[i, j], gamma)) < 1e-12
-            assert rel(Y[i, j], solve_stein_kronecker(A, C[i, j], gamma, adjoint=True)) < 1e-12
+            assert rel(X[i, j], solve_stein(A, C[i, j], gamma, algorithm="kronecker")) < 1e-12
+            assert rel(Y[i, j], solve_stein(A, C[i, j], gamma, adjoint=True, algorithm="kronecker")) < 1e-12
     # the Kronecker solve broadcasts over the batch as well
-    assert rel(solve_stein_kronecker(A, C, gamma), X) < 1e-12
+    assert rel(solve_stein(A, C, gamma, algorithm="kronecker"), X) < 1e-12
     # non-symmetric right-hand sides are fine: the equation is linear
     N = randn(n, n, seed=32)
     Z = solver.solve(N)
@@ -221,7 +220,7 @@ def test_stein_and_commutation_reject_bad_input():
     with pytest.raises(LQRInputError, match=r"C must have shape \(\.\.\., 3, 3\)"):
         solve_stein(A, torch.eye(2, dtype=torch.float64), 0.9)
     with pytest.raises(LQRInputError, match="C contains NaN"):
-        solve_stein_kronecker(A, torch.full((3, 3), float("nan"), dtype=torch.float64), 0.9)
+        solve_stein(A, torch.full((3, 3), float("nan"), dtype=torch.float64), 0.9, algorithm="kronecker")
     with pytest.raises(LQRInputError, match="A contains NaN"):
         SteinSolver(torch.full((3, 3), float("inf"), dtype=torch.float64), 0.9)
     with pytest.raises(LQRInputError, match="m must be a positive integer"):

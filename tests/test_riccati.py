@@ -12,7 +12,8 @@ import scipy.linalg
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import BACKENDS, LQR, systems
+from lqrlib import LQR, systems
+from lqrlib.backends import BACKENDS
 from lqrlib.riccati import (
     is_stabilizable,
     optimal_gain,

@@ -101,7 +101,7 @@ def _equilibrated_min_eig(t):
     """Smallest eigenvalue of ``D t D``, ``D = diag(t_ii)^(-1/2)``: definiteness without a scale.
 
     ``D`` uses ``|t_ii|``, so a negative diagonal entry becomes ``-1`` (``t`` is
-    then indefinite, exactly); a zero one is scaled as if it were ``eps^2 max |t_ii|``, so
+    then indefinite, exactly); an exact zero is scaled as if it were ``eps^2 max |t_ii|``, so
     a non-zero coupling of it shows as a large negative eigenvalue. Since
     ``|t_ij| <= (t_ii t_jj)^(1/2)`` for a PSD matrix, ``D t D`` has unit
     diagonal, entries of size at most one and the same inertia as ``t``
@@ -112,7 +112,8 @@ def _equilibrated_min_eig(t):
     dmax = float(d.max())
     if dmax == 0:
         return -_own_scale(t)  # zero diagonal: PSD only if t == 0 (then 0)
-    r = torch.rsqrt(torch.clamp(d, min=torch.finfo(t.dtype).eps ** 2 * dmax))
+    # only an exact zero is replaced: a tiny positive entry is a unit, not a zero (u = 2^-60 u~)
+    r = torch.rsqrt(torch.where(d > 0, d, torch.finfo(t.dtype).eps ** 2 * dmax))
     return float(torch.linalg.eigvalsh(r[:, None] * t * r[None, :]).min())
 
 

@@ -280,7 +280,34 @@ class LQR:
 class PolicyPoint:
     """Everything about the discounted LQR at one gain ``K``, computed lazily once.
 
-    Built by :meth:`LQR.at`; attributes are tensors in the system's dtype.
+    Built by :meth:`LQR.at`; attributes are tensors in the system's dtype,
+    each computed on first access and shared by the others (``P`` and
+    ``Sigma`` are two Stein solves with one solver; ``E``, ``G``, the
+    gradient, Gauss-Newton matrix, Lambda and the Hessian are built on them).
+
+    Parameters
+    ----------
+    lqr : LQR
+        The system.
+    K : torch.Tensor, shape (m, n)
+        A gamma-stabilizing gain, already validated by :meth:`LQR.as_gain`.
+    backend : {"structured", "kronecker"}
+        Implementation of the matrix equations (:data:`lqrlib.backends.BACKENDS`).
+
+    Raises
+    ------
+    NotStabilizingError
+        If ``K`` is not gamma-stabilizing (:func:`lqrlib.gamma_stability`).
+
+    Examples
+    --------
+    >>> from lqrlib import systems
+    >>> lqr = systems.pendulum()
+    >>> pt = lqr.at(lqr.optimal_gain())
+    >>> float(pt.cost_difference(lqr.at(1.1 * pt.K))) > 0  # K* is the minimum
+    True
+    >>> bool(torch.linalg.eigvalsh(pt.hessian).min() > 0)
+    True
     """
 
     def __init__(self, lqr, K, backend="structured"):

@@ -24,7 +24,7 @@ from .errors import (
     RiccatiAccuracyError,
     not_stabilizing_message,
 )
-from .linalg import SteinSolver, gamma_stability
+from .linalg import SteinSolver, gamma_stability, stability_margin
 
 
 def _np(t):
@@ -76,7 +76,9 @@ def _pbh_modes(A, B, tol, dtype):
     a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
     b_scale = np.linalg.norm(B, 2)
     Bn = (B if b_scale == 0 else B / b_scale).astype(complex)
-    edge = 1 - 10 * torch.finfo(dtype).eps  # |lam| = 1 within the eigenvalue's rounding
+    # gamma_stability's edge: an uncontrollable mode stays an eigenvalue of every closed loop,
+    # so past this edge every gain is refused, and "no gamma-stabilizing gain" is what lqrlib decides
+    edge = 1 - stability_margin(n, dtype)
     bad = []
     for lam in np.linalg.eigvals(A):
         if abs(lam) >= edge:
@@ -127,8 +129,9 @@ def _require_stabilizable(lqr):
         raise NoStabilizingGainError(
             "the system has no gamma-stabilizing gain: (sqrt(gamma) A, sqrt(gamma) B) "
             f"has an uncontrollable mode with eigenvalue {lam:.6g} of sqrt(gamma) A "
-            f"(|eigenvalue| = {abs(lam):.6g} >= 1; PBH smallest singular value {smin:.2g} of the "
-            "scaled [lam I - sqrt(gamma) A, B]); expected a stabilizable pair"
+            f"(|eigenvalue| = {abs(lam):.17g}, not below 1 - 4 n eps, so every closed loop keeps it and "
+            "lqrlib.linalg.gamma_stability refuses every gain; PBH smallest singular value "
+            f"{smin:.2g} of the scaled [lam I - sqrt(gamma) A, B]); expected a stabilizable pair"
         )
 
 
@@ -148,15 +151,50 @@ def _scaled_pair_controllable(lqr):
     return not _pbh_modes(A, B, _pbh_tol(lqr.n, lqr.dtype), lqr.dtype)
 
 
-def _undetectable_unit_modes(lqr):
-    """Eigenvalues of ``sqrt(gamma) A`` on the unit circle (to rounding) that Q does not observe."""
+def _undetectable_unit_modes(lqr, band=None):
+    """Eigenvalues of ``sqrt(gamma) A`` within ``band`` of the unit circle that Q does not observe."""
     A = np.sqrt(lqr.gamma) * _np(lqr.A)
     Q = _np(lqr.Q)
     lam, V = np.linalg.eig(A)
     tol = 100 * lqr.n * torch.finfo(lqr.dtype).eps
+    band = tol if band is None else band
     q = max(np.linalg.norm(Q, 2), np.finfo(float).tiny)
     return [complex(z) for z, v in zip(lam, V.T)
-            if abs(abs(z) - 1) <= tol and np.linalg.norm(Q @ v) <= tol * q * np.linalg.norm(v)]
+            if abs(abs(z) - 1) <= band and np.linalg.norm(Q @ v) <= tol * q * np.linalg.norm(v)]
+
+
+def _require_detectable_circle(lqr):
+    """Refuse, with one message, an unobserved mode within ``2 x 4 n eps`` of the unit circle.
+
+    The optimal gain spends nothing on a mode Q does not see: it leaves it at
+    ``min(|lam|, 1 / |lam|)``, so for such a mode K* is (within rounding) on
+    the boundary that :func:`lqrlib.linalg.gamma_stability` refuses, or does
+    not exist (``|lam| = 1``). Which of the two a computation meets flips
+    with the last bit of A; the message does not.
+    """
+    band = 2 * stability_margin(lqr.n, lqr.dtype)
+    unit = _undetectable_unit_modes(lqr, band)
+    if unit:
+        raise NoStabilizingGainError(
+            f"no gamma-stabilizing optimal gain: sqrt(gamma) A has the eigenvalue {unit[0]:.17g} "
+            f"(|eigenvalue| = {abs(unit[0]):.17g}) on or within rounding (8 n eps = {band:.2g}) of the unit "
+            "circle that Q does not observe; the optimum leaves such a mode at |eigenvalue| or its inverse, "
+            "on or within rounding of the boundary of the gamma-stabilizing set; expected (sqrt(gamma) A, "
+            "Q^(1/2)) to have no ""unobservable mode on or near the unit circle"
+        )
+
+
+def _rescaling_advice(lqr):
+    """Which units look badly scaled: the states (rows of B) or the inputs (diag R, columns of B)."""
+    t = conditioning.row_scaling(lqr)
+    state_spread = float(t.max() / t.min())
+    r = np.sqrt(np.abs(np.diag(_np(lqr.R))))
+    b = np.linalg.norm(_np(lqr.B), axis=0)
+    b = b[b > 0]
+    input_spread = max(float(r.max() / r.min()), float(b.max() / b.min()) if b.size else 1.0)
+    if input_spread > state_spread:
+        return f"try rescaling the inputs (u = D u~, B -> B D, R -> D R D: their scales span {input_spread:.2g})"
+    return f"try rescaling the states (x = T x~: the rows of B span {state_spread:.2g})"
 
 
 def _hewer_from_witness(lqr, A, B, Q, t, steps=60):
@@ -219,7 +257,7 @@ def _scaled_dare_or_raise(lqr, exc):
     raise RiccatiAccuracyError(
         f"solve_discrete_are failed ({exc}) on this system and on its row-scaled form; the pair is stabilizable "
         "(PBH test) and no mode of sqrt(gamma) A on the unit circle is unobserved by Q, so a stabilizing "
-        "solution exists: the failure is numerical (badly scaled data); try rescaling the states"
+        f"solution exists: the failure is numerical (badly scaled data); {_rescaling_advice(lqr)}"
     ) from exc
 
 
@@ -236,9 +274,13 @@ def riccati_solution(lqr):
         stabilizing solution exists (the failure is then numerical).
     """
     _require_stabilizable(lqr)
+    _require_detectable_circle(lqr)
     s = np.sqrt(lqr.gamma)
+    # P does not depend on the input units: u = D^{-1} u~ (powers of two, exact) equalizes diag R
+    d = np.exp2(np.round(np.log2(np.sqrt(np.diag(_np(lqr.R))))))
+    B, R = _np(lqr.B) / d[None, :], _np(lqr.R) / d[:, None] / d[None, :]
     try:
-        P = scipy.linalg.solve_discrete_are(s * _np(lqr.A), s * _np(lqr.B), _np(lqr.Q), _np(lqr.R))
+        P = scipy.linalg.solve_discrete_are(s * _np(lqr.A), s * B, _np(lqr.Q), R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         P = _scaled_dare_or_raise(lqr, exc)  # issue 16 hook (case 5): a true message
     return _to(lqr, (P + P.T) / 2)
@@ -354,6 +396,7 @@ def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
     rtol = max(1e-14, 10 * torch.finfo(lqr.dtype).eps) if rtol is None else check_positive_float(rtol, "rtol")
     max_iter = check_positive_int(max_iter, "max_iter")
     _require_stabilizable(lqr)
+    _require_detectable_circle(lqr)
     P, it, change, finite = riccati_map_iterates(lqr, rtol, max_iter)
     if not finite:
         raise RiccatiAccuracyError(
@@ -437,7 +480,7 @@ def optimal_gain(lqr, solver="riccati", return_value_matrix=False, rtol=None, ma
             raise RiccatiAccuracyError(
                 f"solve_discrete_are returned P with scale-relative Riccati residual {res:.3g} even after "
                 f"Newton-Kleinman polishing, expected < {tol:.3g}; the problem is too ill-conditioned "
-                "for float arithmetic (this does not mean that no stabilizing gain exists)"
+                f"for float arithmetic (this does not mean that no stabilizing gain exists); {_rescaling_advice(lqr)}"
             )
         _check_stabilizing_solution(lqr, P, "solve_discrete_are")
     elif solver == "value_iteration":

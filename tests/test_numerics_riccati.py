@@ -203,5 +203,5 @@ class TestBadlyScaledInput:
         lam = 1 / math.sqrt(0.9)
         lqr = LQR(np.diag([lam, 0.5]), [[1.0], [1.0]], np.diag([0.0, 1.0]), [[1.0]], I2, I2, 0.9)
         assert is_stabilizable(lqr)  # a stabilizing gain exists; the Riccati equation has no stabilizing solution
-        with pytest.raises(NoStabilizingGainError, match=r"on the unit circle that Q does not observe"):
+        with pytest.raises(NoStabilizingGainError, match=r"of the unit circle that Q does not observe"):
             lqr.optimal_gain()

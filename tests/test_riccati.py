@@ -12,7 +12,7 @@ import scipy.linalg
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import LQR, systems
+from lqrlib import LQR, NoStabilizingGainError, RiccatiAccuracyError, systems
 from lqrlib.backends import BACKENDS
 from lqrlib.riccati import (
     is_stabilizable,
@@ -68,7 +68,10 @@ def test_riccati_residual_and_value_iteration(n, m, gamma, rho):
     lqr, Kstar, Pstar = system(n, m, gamma, rho)
     assert riccati_residual(lqr, Pstar) < 1e-12
     assert riccati_residual(lqr, lqr.Q) > 1e-3  # the check can fail
-    torch.testing.assert_close(riccati_gain(lqr, Pstar), Kstar, rtol=0, atol=0)
+    # the Riccati gain solves G K = gamma B'PA (the stationarity condition E = 0), to rounding
+    K, g, B = riccati_gain(lqr, Pstar), lqr.gamma, lqr.B
+    lhs, rhs = (lqr.R + g * B.mT @ Pstar @ B) @ K, g * B.mT @ Pstar @ lqr.A
+    assert float((lhs - rhs).norm()) <= 1e-12 * float(lhs.norm() + rhs.norm())
     Kvi = lqr.optimal_gain(solver="value_iteration")
     assert rel_err(Kvi, Kstar) < 1e-10
     Pvi, (iters, change) = value_iteration(lqr, return_info=True)
@@ -146,3 +149,67 @@ def test_optimal_gain_refuses_unknown_keywords():
         lqr.optimal_gain(typo_kwarg=5)
     with pytest.raises(TypeError, match="typo_kwarg"):
         optimal_gain(lqr, solver="value_iteration", typo_kwarg=5)
+
+
+# --- messages at rounding level (issue 26): the same decision for every ulp in a stated band ------
+
+def _two_modes(a, b, q11, gamma=0.25):
+    """x1' = a x1 + b u, x2' = x2 / 2 + u; Q = diag(q11, 1). sqrt(0.25) = 1/2 exactly."""
+    return LQR([[a, 0.0], [0.0, 0.5]], [[b], [1.0]], [[q11, 0.0], [0.0, 1.0]], [[1.0]],
+               np.eye(2), np.eye(2), gamma)
+
+
+@pytest.mark.exact("sqrt(gamma) A11 is placed k ulps from the unit circle; the fuzz would move it")
+@pytest.mark.parametrize("k", range(-3, 4))
+@pytest.mark.parametrize("solver", ["riccati", "value_iteration"])
+def test_unobserved_mode_within_rounding_of_the_circle_one_message(k, solver):
+    # controllable but unobserved, |sqrt(gamma) A11| = 1 + k ulp: K* would leave it at
+    # |lam| or 1/|lam|, within rounding of the boundary; the message is the same for every k
+    lqr = _two_modes(2 * (1 + k * 2.0**-52), 1.0, 0.0)
+    with pytest.raises(NoStabilizingGainError, match=r"within rounding \(8 n eps = .*\) of the unit circle that Q"):
+        lqr.optimal_gain(solver=solver)
+
+
+@pytest.mark.parametrize("delta", [3e-17, 1e-16, 3e-16, 1e-15, 2e-15, 4e-15, 1e-14])
+def test_uncontrollable_mode_near_the_circle_is_judged_as_gamma_stability_judges(delta):
+    # an uncontrollable mode stays an eigenvalue of every closed loop: "no gamma-stabilizing gain"
+    # must be raised exactly when is_stabilizing refuses the gains that place the other mode
+    lqr = _two_modes(2 * (1 - delta), 0.0, 1.0)
+    gains = [torch.zeros(1, 2, dtype=torch.float64), torch.tensor([[0.0, 0.4]], dtype=torch.float64)]
+    try:
+        K = lqr.optimal_gain()
+    except NoStabilizingGainError as err:
+        assert "every closed loop keeps it" in str(err)
+        assert not any(lqr.is_stabilizing(G) for G in gains)
+    else:
+        assert lqr.is_stabilizing(K) and all(lqr.is_stabilizing(G) for G in gains)
+
+
+def _failing_dare(*args, **kwargs):
+    raise np.linalg.LinAlgError("forced failure")
+
+
+@pytest.mark.parametrize("units, advice", [("inputs", "rescaling the inputs"), ("states", "rescaling the states")])
+def test_a_failed_riccati_solve_names_the_units_that_are_badly_scaled(monkeypatch, units, advice):
+    base = systems.random_system(3, 2, 0)
+    D = torch.diag(torch.tensor([1.0, 2.0**40], dtype=torch.float64))
+    if units == "inputs":  # u = D u~
+        lqr = LQR(base.A, base.B @ D, base.Q, D @ base.R @ D, base.Sigma0, base.Sigma_w, base.gamma)
+    else:  # x = T x~
+        T = torch.diag(torch.tensor([1.0, 1.0, 2.0**40], dtype=torch.float64))
+        Ti = torch.linalg.inv(T)
+        lqr = LQR(Ti @ base.A @ T, Ti @ base.B, T @ base.Q @ T, base.R, Ti @ base.Sigma0 @ Ti,
+                  Ti @ base.Sigma_w @ Ti, base.gamma)
+    monkeypatch.setattr(scipy.linalg, "solve_discrete_are", _failing_dare)
+    with pytest.raises(RiccatiAccuracyError, match=advice):
+        riccati_solution(lqr)
+
+
+@pytest.mark.parametrize("spread", [2.0**20, 2.0**60, 2.0**120])
+def test_optimal_gain_is_invariant_under_a_change_of_input_units(spread):
+    # u = D u~ with D = diag(1/s, s): K~ = D^{-1} K*, to rounding, and R~ = D R D is still valid
+    base = systems.random_system(4, 2, 1)
+    D = torch.diag(torch.tensor([1 / spread**0.5, spread**0.5], dtype=torch.float64))
+    lqr = LQR(base.A, base.B @ D, base.Q, D @ base.R @ D, base.Sigma0, base.Sigma_w, base.gamma)
+    K = base.optimal_gain()
+    assert rel_err(D @ lqr.optimal_gain(), K) < 1e-12

@@ -213,3 +213,16 @@ def test_optimal_gain_is_invariant_under_a_change_of_input_units(spread):
     lqr = LQR(base.A, base.B @ D, base.Q, D @ base.R @ D, base.Sigma0, base.Sigma_w, base.gamma)
     K = base.optimal_gain()
     assert rel_err(D @ lqr.optimal_gain(), K) < 1e-12
+
+
+@pytest.mark.parametrize("spread", [2.0**10, 2.0**20, 2.0**30])
+@pytest.mark.parametrize("name", ["pendulum", "random"])
+def test_optimal_gain_is_invariant_under_a_change_of_state_units(name, spread):
+    # x = T x~: A~ = T^{-1} A T, B~ = T^{-1} B, Q~ = T Q T, Sigma~ = T^{-1} Sigma T^{-1}; K~ = K* T
+    base = systems.pendulum() if name == "pendulum" else systems.random_system(4, 1, 0)
+    n = base.n
+    T = torch.diag(torch.tensor([spread ** (i / (n - 1)) for i in range(n)], dtype=torch.float64))
+    Ti = torch.linalg.inv(T)
+    lqr = LQR(Ti @ base.A @ T, Ti @ base.B, T @ base.Q @ T, base.R, Ti @ base.Sigma0 @ Ti,
+              Ti @ base.Sigma_w @ Ti, base.gamma)
+    assert rel_err(lqr.optimal_gain() @ Ti, base.optimal_gain()) < 1e-11

@@ -202,6 +202,12 @@ WARN_RTOL = {torch.float64: 1e-6, torch.float32: 1e-2}
 #: times a small factor; the cost's is smaller).
 ERROR_FACTOR = 20.0
 
+#: Doubling's extra factor per unit of transient growth: its relative error
+#: was measured (margin_system, cond(U) up to 3e4, margins 1e-1 to 1e-5,
+#: against mpmath) at up to ``0.5 sqrt(G) condition eps``, ``G = max_k
+#: |F_k|_F^2 / n``; the estimate uses ``max(ERROR_FACTOR, GROWTH_FACTOR sqrt(G))``.
+GROWTH_FACTOR = 2.0
+
 
 def warn_rtol(dtype):
     """The relative-error bound of :class:`lqrlib.IllConditionedWarning` for ``dtype``."""
@@ -333,9 +339,11 @@ class SteinSolver:
     Accuracy (the contract is :class:`lqrlib.IllConditionedWarning`'s):
     :attr:`condition` is ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (about
     ``1 / (1 - rho^2)`` for a normal ``F``, at least ``max_t |F^t|_2^2``); the
-    values built on the solves carry a relative error below ``ERROR_FACTOR *
-    condition * eps``, and the solver warns when that exceeds
-    :func:`warn_rtol` (:meth:`check_conditioning`).
+    values built on the solves carry a relative error below ``error_factor *
+    condition * eps`` (:attr:`error_factor`: ``ERROR_FACTOR`` on the Schur path,
+    measured at up to 14; on the doubling path it grows with the transient
+    growth of the powers, :data:`GROWTH_FACTOR`), and the solver warns when
+    that exceeds :func:`warn_rtol` (:meth:`check_conditioning`).
 
     Parameters
     ----------
@@ -393,6 +401,7 @@ class SteinSolver:
         self.A, self.gamma, self._radius = A, gamma, float(radius)
         eps = torch.finfo(A.dtype).eps
         self._bound = math.inf
+        self._growth = 1.0  # max_k |F_k|_F^2 / n of the doubling powers
         self._watch = False
         self._what = "the Stein solves of this closed loop"
         #: Largest ``sqrt(n) |X|_F / |C|_F`` seen by a watched solve (0 when not watched).
@@ -424,6 +433,7 @@ class SteinSolver:
             # |F|_F^2 / n: a lower bound on |F|_2^2 that does not grow with n for normal F
             if not math.isfinite(nrm) or nrm * nrm > growth * A.shape[0]:
                 return None
+            self._growth = max(self._growth, nrm * nrm / A.shape[0])
             # Keep at least one doubling: the dropped tail F X F' is tiny in value
             # but not in its second derivative, which autograd Hessians need.
             if nrm * nrm <= tol and powers:
@@ -451,8 +461,15 @@ class SteinSolver:
         return float(torch.linalg.eigvalsh((X + X.mT) / 2)[-1])
 
     def error_estimate(self):
-        """Estimated relative error ``ERROR_FACTOR * condition * eps`` of values built on these solves."""
-        return ERROR_FACTOR * self.condition * torch.finfo(self.A.dtype).eps
+        """Estimated relative error ``error_factor * condition * eps`` of values built on these solves."""
+        return self.error_factor * self.condition * torch.finfo(self.A.dtype).eps
+
+    @property
+    def error_factor(self):
+        """The path's constant: ``ERROR_FACTOR`` (Schur), ``max(ERROR_FACTOR, GROWTH_FACTOR sqrt(G))`` (doubling)."""
+        if self.powers is None:
+            return ERROR_FACTOR
+        return max(ERROR_FACTOR, GROWTH_FACTOR * math.sqrt(self._growth))
 
     def check_conditioning(self):
         """Warn (:class:`lqrlib.IllConditionedWarning`) if the solves may miss the accuracy bound.
@@ -471,7 +488,7 @@ class SteinSolver:
             if est > bound:
                 self._warn(self.condition, est, bound)
             return
-        if ERROR_FACTOR * self._bound * eps > bound:
+        if self.error_factor * self._bound * eps > bound:
             self._watch = True
 
     def _warn(self, cond, est, bound):
@@ -494,7 +511,7 @@ class SteinSolver:
         amp = math.sqrt(self.A.shape[0]) * float(torch.linalg.vector_norm(X.detach())) / c
         self.amplification = max(self.amplification, amp)
         eps = torch.finfo(self.A.dtype).eps
-        est = ERROR_FACTOR * amp * eps
+        est = self.error_factor * amp * eps
         bound = warn_rtol(self.A.dtype)
         if est > bound:
             self._warn(amp, est, bound)

@@ -25,7 +25,7 @@ from lqrlib import (
     structured,
     systems,
 )
-from lqrlib.linalg import ERROR_FACTOR, solve_stein_kronecker, stability_margin, warn_rtol
+from lqrlib.linalg import ERROR_FACTOR, solve_stein, stability_margin, warn_rtol
 from numerics_helpers import I2, ORDINARY, no_warning, rel
 
 # -- issue 10, case 1: stabilizing gains that doubling cannot handle ----------------------
@@ -82,7 +82,7 @@ class TestNonNormalClosedLoops:
             assert SteinSolver(A, 0.9).path == "schur"
             for adjoint in (False, True):
                 X = SteinSolver(A, 0.9).solve_adjoint(C) if adjoint else SteinSolver(A, 0.9).solve(C)
-                assert rel(X, solve_stein_kronecker(A, C, 0.9, adjoint=adjoint).numpy()) < 1e-8
+                assert rel(X, solve_stein(A, C, 0.9, adjoint=adjoint, algorithm="kronecker").numpy()) < 1e-8
         # gradients and second derivatives of the custom adjoint rule, on a milder operator
         Am = (0.3 * torch.randn(4, 4, generator=torch.Generator().manual_seed(1), dtype=torch.float64)).requires_grad_()
         Cm = torch.eye(4, dtype=torch.float64).requires_grad_()

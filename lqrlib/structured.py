@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import torch
 
-from .linalg import kron, unvec, vec
+from .linalg import kron, unvec, vec, warn_rtol
 
 __all__ = [
     "COND_MAX",
@@ -73,6 +73,33 @@ def cond_limit(dtype, cond_max=COND_MAX):
 
 def _sym(X):
     return (X + X.mT) / 2
+
+
+def _eigenbasis(Acl, gamma, stein, cond_max=COND_MAX):
+    """The eigen-decomposition of ``Acl`` when the contraction of Lambda in it is trusted, else None.
+
+    Two tests. ``cond(U) <= cond_limit(dtype, cond_max)``; and the contraction's
+    error, ``EIG_ERROR_FACTOR cond(U) max|Omega| eps`` relative to the Hessian's
+    scale (measured: at most about 8 cond(U) max|Omega| eps on nearly defective
+    slow pairs), is negligible (below ``1e-3`` of the contract's bound) or no
+    larger than the Stein solves' own (:meth:`lqrlib.linalg.SteinSolver.error_estimate`),
+    which the directional path shares. Otherwise the directional path is
+    taken, which is ``hvp`` itself, so ``H @ v`` and ``hvp(v)`` agree.
+    """
+    lam, U = torch.linalg.eig(Acl)
+    cond_u = float(torch.linalg.cond(U.detach()))  # detached: a condition number needs no graph
+    if not cond_u <= cond_limit(Acl.dtype, cond_max):
+        return None
+    omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])
+    est = EIG_ERROR_FACTOR * cond_u * float(omega.detach().abs().max()) * torch.finfo(Acl.dtype).eps
+    if est > 1e-3 * warn_rtol(Acl.dtype) and est > stein.error_estimate():
+        return None
+    return lam, U, omega
+
+
+def lambda_path(pt):
+    """``"eigenbasis"`` or ``"directions"``: the path :func:`transition_term` takes at a point."""
+    return "directions" if _eigenbasis(pt.Acl, pt.lqr.gamma, pt.stein) is None else "eigenbasis"
 
 
 def value_matrix(stein, Q, R, K):
@@ -151,7 +178,8 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     ``Z_ik = Omega * (beta_k z_i') + diag(Omega (z_i * beta_k))``: the two
     terms come from ``dP`` and its transpose. Falls back to batched
     directional solves when ``cond(U) > cond_limit(dtype, cond_max)`` (1e4 in
-    float64, 84 in float32; see :func:`cond_limit`).
+    float64, 84 in float32; see :func:`cond_limit`), or when the contraction's
+    error estimate exceeds the Stein solves' (see :func:`lambda_path`).
 
     Accuracy: the eigenbasis contraction has relative error up to about
     ``EIG_ERROR_FACTOR cond(U) eps`` (20 cond(U) eps, at most 4.4e-11 in float64
@@ -159,13 +187,12 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     solves' (``condition * eps``, see :class:`lqrlib.linalg.SteinSolver`).
     """
     m, n = E.shape
-    lam, U = torch.linalg.eig(Acl)
-    # detached: a condition number needs no graph (and float() of one would warn)
-    if float(torch.linalg.cond(U.detach())) > cond_limit(E.dtype, cond_max):
+    eig = _eigenbasis(Acl, gamma, stein, cond_max)
+    if eig is None:
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
+    lam, U, Omega = eig
     c = U.dtype
     Uinv = torch.linalg.inv(U)
-    Omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])
     beta = (Uinv @ B.to(c)).mT  # (m, n): row k is beta_k
     z = (U.mT @ E.mT.to(c)).mT  # (m, n): row i is z_i
     Mhat = Uinv @ (Acl @ Sigma).to(c)

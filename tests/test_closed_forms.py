@@ -324,3 +324,40 @@ def test_numpy_inputs_give_float64():
     assert lqr_l.dtype == torch.float64
     # J = tr(P) with P = 1 / (1 - 0.9 * 0.25) for K = 0
     assert float(lqr_l.cost([[0.0]])) == pytest.approx(1 / (1 - 0.9 * 0.25), rel=1e-14)
+
+
+def _slow_pair(margin, delta, seed, gamma=0.9):
+    """A nearly defective slow pair: eigenvalues (1 - margin) / sqrt(gamma) - delta and (1 - margin) / sqrt(gamma)."""
+    rng = np.random.default_rng(seed)
+    S, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    lam = (1 - margin) / np.sqrt(gamma)
+    A = S @ np.array([[lam - delta, 0.3, 0.0], [0.0, lam, 0.0], [0.0, 0.0, 0.5]]) @ S.T
+    eye = np.eye(3)
+    return LQR(A, rng.standard_normal((3, 1)), eye, np.eye(1), eye, eye, gamma)
+
+
+@pytest.mark.parametrize("margin, delta", [(1e-3, 1e-2), (1e-4, 3e-4), (1e-5, 1e-4), (1e-6, 3e-4)])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hessian_times_v_agrees_with_hvp_or_warns(margin, delta, seed):
+    # H @ v (the assembled Lambda, eigenbasis or directions) and hvp(v) (two Stein solves) answer
+    # the same question; on the Hessian's own scale they agree to the contract's 1e-6, or lqrlib warns
+    import warnings
+
+    from lqrlib import IllConditionedWarning
+
+    lqr = _slow_pair(margin, delta, seed)
+    V = torch.tensor([[1.0, -0.5, 0.25]], dtype=torch.float64)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        pt = lqr.at(torch.zeros(1, 3, dtype=torch.float64))
+        Hv = unvec(pt.hessian @ vec(V), 1, 3)
+        hv = pt.hvp(V)
+        path = structured.lambda_path(pt)
+    warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)
+    scale = 2 * float(torch.linalg.matrix_norm(pt.Sigma, 2) * torch.linalg.matrix_norm(pt.G, 2)) + lqr.gamma * float(
+        torch.linalg.matrix_norm(pt.transition_term, 2)
+    )
+    gap = float((Hv - hv).norm()) / (scale * float(V.norm()))
+    assert gap <= 1e-6 or warned
+    if path == "directions":  # the same solves: agreement to rounding
+        assert gap <= 1e-10

@@ -7,6 +7,7 @@ implementations ("structured", "kronecker") against each other.
 
 from __future__ import annotations
 
+import warnings
 from functools import lru_cache
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import LQR, structured, unvec, vec
+from lqrlib import LQR, IllConditionedWarning, structured, unvec, vec
 from lqrlib.backends import BACKENDS
 
 # Every pair of levels of (n, m, gamma, rho) appears in some case (an L9
@@ -341,10 +342,6 @@ def _slow_pair(margin, delta, seed, gamma=0.9):
 def test_hessian_times_v_agrees_with_hvp_or_warns(margin, delta, seed):
     # H @ v (the assembled Lambda, eigenbasis or directions) and hvp(v) (two Stein solves) answer
     # the same question; on the Hessian's own scale they agree to the contract's 1e-6, or lqrlib warns
-    import warnings
-
-    from lqrlib import IllConditionedWarning
-
     lqr = _slow_pair(margin, delta, seed)
     V = torch.tensor([[1.0, -0.5, 0.25]], dtype=torch.float64)
     with warnings.catch_warnings(record=True) as caught:

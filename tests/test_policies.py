@@ -304,5 +304,5 @@ def test_bad_input(plant):
         curvature_atlas(plant, [0.0, 1.0], [0.0, 1.0], pol)
     with pytest.raises(NotStabilizingError, match="F C is not gamma-stabilizing"):
         classical_update(plant, np.eye(4)[:2], 1e3 * np.ones((2, 2)))
-    with pytest.raises(LQRInputError, match="actuator_floor is not accepted"):
+    with pytest.raises(TypeError, match="actuator_floor"):
         systems.story_actuator_building(3, actuator_floor=1)

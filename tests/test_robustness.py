@@ -108,7 +108,7 @@ def _building_starts(lqr, count):
 
 
 def test_slicot_building_claims(threads):
-    lqr = systems.building("slicot")
+    lqr = systems.slicot_building()
     K_star, starts = _building_starts(lqr, 10 if FULL else 4)
     comp = harness.compare_rules(
         lqr, starts, ("natural", "gauss_newton", "newton"), K_star, tol=None, max_iter=30, line_search="fixed",

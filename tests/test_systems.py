@@ -3,6 +3,7 @@
 import math
 from pathlib import Path
 
+import earthquake  # the building chapter's model and record (book/earthquake.py)
 import numpy as np
 import pytest
 import scipy.io
@@ -10,22 +11,12 @@ import scipy.linalg
 import scipy.signal
 import scipy.sparse
 import torch
+from earthquake import BuildingModel, shear_building_model
 
 from lqrlib import systems
-from lqrlib.systems import (
-    SLICOT_BUILD_FILE,
-    BuildingModel,
-    building,
-    load_slicot,
-    pendulum,
-    random_system,
-    read_slicot,
-    scalar,
-    shear_building,
-    shear_building_model,
-    slicot_building,
-    zoh,
-)
+from lqrlib.systems import load_slicot, pendulum, random_system, scalar, shear_building, slicot_building
+from lqrlib.systems.shear import _zoh as zoh
+from lqrlib.systems.slicot import _SLICOT_BUILD_FILE as SLICOT_BUILD_FILE, _read_slicot as read_slicot
 
 # the shared data folder beside the repository, when it exists (only to compare the shipped copy)
 SHARED_SLICOT_BUILD = Path(__file__).resolve().parents[2] / "shared/data/slicot_build.mat"
@@ -246,18 +237,6 @@ def test_zoh_singular_state_matrix():
     A_d, B_d = zoh(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), ts)
     np.testing.assert_allclose(A_d, [[1.0, ts], [0.0, 1.0]], atol=1e-15)
     np.testing.assert_allclose(B_d, [[ts**2 / 2], [ts]], atol=1e-15)
-
-
-def test_zoh_keeps_the_array_kind():
-    A = torch.tensor([[-1.0, 2.0], [0.0, -3.0]], dtype=torch.float64)
-    B = torch.tensor([[0.0], [1.0]], dtype=torch.float64)
-    A_d, B_d = zoh(A, B, 0.1)
-    assert isinstance(A_d, torch.Tensor) and A_d.dtype == torch.float64
-    assert isinstance(B_d, torch.Tensor) and B_d.shape == (2, 1)
-    A_np, B_np = zoh(A.numpy(), B.numpy(), 0.1)
-    assert isinstance(A_np, np.ndarray) and A_np.dtype == np.float64
-    np.testing.assert_allclose(np_(A_d), A_np, rtol=0, atol=0)
-    np.testing.assert_allclose(np_(B_d), B_np, rtol=0, atol=0)
 
 
 @pytest.mark.parametrize(
@@ -516,12 +495,12 @@ def test_slicot_building_needs_no_path():
     ref = load_slicot(SLICOT_BUILD)
     assert (lqr.n, lqr.m) == (48, 1) and lqr.gamma == 0.99
     assert torch.equal(lqr.A, ref.A) and torch.equal(lqr.B, ref.B)
-    via = building("slicot", gamma=0.9)
+    via = slicot_building(gamma=0.9)
     assert via.gamma == 0.9 and torch.equal(via.A, lqr.A)
     assert slicot_building(ts=0.02).A.ne(lqr.A).any()
     with pytest.raises(ValueError, match="gamma"):
         slicot_building(gamma=1.5)
-    with pytest.raises(ValueError, match="takes no path"):
+    with pytest.raises(TypeError, match="path"):
         slicot_building(path="x.mat")
 
 
@@ -553,18 +532,11 @@ def test_slicot_build_file():
 
 
 @pytest.mark.exact("the SLICOT building's matrices compared entry by entry with the file's")
-def test_building_dispatch_to_slicot():
-    lqr = building(SLICOT_BUILD, gamma=0.9, sigma_w=0.5)
+def test_load_slicot_options():
+    lqr = load_slicot(SLICOT_BUILD, gamma=0.9, sigma_w=0.5)
     assert lqr.n == 48 and lqr.gamma == 0.9
     assert lqr.Sigma_w[0, 0].item() == 0.5
-    assert building(str(SLICOT_BUILD)).n == 48
-
-
-def test_building_dispatch_default_is_shear():
-    lqr = building(n_stories=2)
-    assert lqr.n == 4
-    with pytest.raises(ValueError, match="source must be"):
-        building(42)
+    assert load_slicot(str(SLICOT_BUILD)).n == 48
 
 
 @pytest.mark.exact("custom weights compared entry by entry with the loaded matrices")
@@ -589,7 +561,7 @@ def test_load_slicot_missing_file(tmp_path):
     with pytest.raises(FileNotFoundError, match="nope.mat"):
         load_slicot(missing)
     with pytest.raises(FileNotFoundError):
-        building(str(missing))
+        load_slicot(str(missing))
 
 
 @pytest.mark.parametrize("missing", ["A", "B"])
@@ -611,18 +583,13 @@ def test_load_slicot_mismatched_shapes(tmp_path):
         load_slicot(path, ts=-1.0)
 
 
-def test_public_names():
-    for name in systems.__all__:
-        assert hasattr(systems, name), name
-
-
 # ---------------------------------------------------------------------------
 # ground motion
 # ---------------------------------------------------------------------------
 
 
 def test_ground_input_matrix_is_the_noise_channel_of_the_building():
-    E = systems.ground_input_matrix(ts=0.01)
+    E = earthquake.ground_input_matrix(ts=0.01)
     lqr = shear_building(ground_accel_var=1.0, noise_floor=0.0)
     np.testing.assert_allclose(np_(lqr.Sigma_w), E @ E.T, rtol=1e-12, atol=1e-15)
     model = shear_building_model()
@@ -633,12 +600,12 @@ def test_ground_input_matrix_is_the_noise_channel_of_the_building():
 
 
 def test_synthetic_ground_motion_properties():
-    t, a = systems.synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=1)
+    t, a = earthquake.synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=1)
     assert t.shape == a.shape == (2000,) and t[1] - t[0] == pytest.approx(0.01)
     assert np.abs(a).max() == pytest.approx(3.0, rel=1e-12)
-    t2, a2 = systems.synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=1)
+    t2, a2 = earthquake.synthetic_ground_motion(duration=20.0, ts=0.01, pga=3.0, seed=1)
     np.testing.assert_array_equal(a, a2)
-    assert not np.array_equal(a, systems.synthetic_ground_motion(seed=2)[1])
+    assert not np.array_equal(a, earthquake.synthetic_ground_motion(seed=2)[1])
     # envelope: quiet at the start and after the decay, strongest in the strong-motion phase
 
     def rms(lo, hi):
@@ -652,6 +619,6 @@ def test_synthetic_ground_motion_properties():
     centroid = float((f * p).sum() / p.sum())
     assert 1.0 < centroid < 6.0, centroid
     with pytest.raises(ValueError, match="pga"):
-        systems.synthetic_ground_motion(pga=-1.0)
+        earthquake.synthetic_ground_motion(pga=-1.0)
     with pytest.raises(ValueError, match="duration"):
-        systems.synthetic_ground_motion(duration=0.01, ts=0.01)
+        earthquake.synthetic_ground_motion(duration=0.01, ts=0.01)

@@ -9,103 +9,88 @@ import torch
 
 from .._validation import check_gamma, check_positive_int
 from ..errors import LQRInputError
-from ._common import _make_lqr
+from ..lqr import LQR
 
 
-def _random_args(n, m, seed, gamma):
-    n = check_positive_int(n, "n")
-    m = check_positive_int(m, "m")
+def _gaussian_draws(n, m, seed, gamma):
+    """Checked arguments and the draws ``A0, B = randn``, ``Q = M M'/n + 0.1 I``, ``R = N N' + 0.5 I``, in order."""
+    n, m = check_positive_int(n, "n"), check_positive_int(m, "m")
     if isinstance(seed, bool) or not isinstance(seed, Integral):
         raise LQRInputError(f"seed must be an integer, got {seed!r}")
-    return n, m, int(seed), check_gamma(gamma)
-
-
-def _gaussian_draws(n, m, seed):
-    """The reconstruction's draws, in its order, from a fresh generator seeded
-    with ``seed``: ``A0 = randn(n, n)``, ``B = randn(n, m)``, then
-    ``Q = M M'/n + 0.1 I`` and ``R = N N' + 0.5 I`` from ``M, N = randn``."""
-    gen = torch.Generator().manual_seed(seed)
+    gamma = check_gamma(gamma)
+    gen = torch.Generator().manual_seed(int(seed))
 
     def randn(*shape):
         return torch.randn(*shape, generator=gen, dtype=torch.float64)
 
-    A0 = randn(n, n)
-    B = randn(n, m)
-    M = randn(n, n)
+    A0, B, M = randn(n, n), randn(n, m), randn(n, n)
     Q = M @ M.T / n + 0.1 * torch.eye(n, dtype=torch.float64)
     N = randn(m, m)
     R = N @ N.T + 0.5 * torch.eye(m, dtype=torch.float64)
-    return A0, B, Q, R
+    return A0, B, Q, R, 0.5 * torch.eye(n, dtype=torch.float64), 0.2 * torch.eye(n, dtype=torch.float64), gamma
 
 
 def random_system(n, m, seed, gamma=0.9):
     """Random LQR problem, the published reconstruction's ``random(n, m, seed)``.
 
-    A fresh ``torch.Generator`` seeded with ``seed`` draws, in this order and
-    all float64,
-
-    1. ``A = 0.5 randn(n, n)``,
-    2. ``B = randn(n, m)``,
-    3. ``M = randn(n, n)``, ``Q = M M' / n + 0.1 I``,
-    4. ``N = randn(m, m)``, ``R = N N' + 0.5 I``;
-
-    then ``Sigma_w = 0.2 I`` and ``Sigma0 = 0.5 I``. The order matters: the
-    reconstruction's numbers are reproduced only with it. ``A`` may be
-    open-loop unstable, so ``K = 0`` need not be stabilizing.
+    A fresh ``torch.Generator`` seeded with ``seed`` draws, in this order (the
+    reconstruction's numbers depend on it), ``A = 0.5 randn(n, n)``,
+    ``B = randn(n, m)``, ``M = randn(n, n)``, ``Q = M M'/n + 0.1 I``,
+    ``N = randn(m, m)``, ``R = N N' + 0.5 I``; ``Sigma0 = 0.5 I``,
+    ``Sigma_w = 0.2 I``. ``A`` may be open-loop unstable.
 
     Parameters
     ----------
-    n, m : int
-        State and input dimensions, positive.
-    seed : int
-        Seed of the generator.
+    n, m, seed : int
+        State and input dimensions (positive), seed of the generator.
     gamma : float
         Discount factor in (0, 1); the reconstruction uses 0.9.
 
     Returns
     -------
     LQR
+
+    Examples
+    --------
+    >>> from lqrlib import systems
+    >>> lqr = systems.random_system(4, 2, seed=0)
+    >>> (lqr.n, lqr.m)
+    (4, 2)
     """
-    n, m, seed, gamma = _random_args(n, m, seed, gamma)
-    A0, B, Q, R = _gaussian_draws(n, m, seed)
-    eye = torch.eye(n, dtype=torch.float64)
-    return _make_lqr(0.5 * A0, B, Q, R, 0.5 * eye, 0.2 * eye, gamma)
+    A0, B, Q, R, Sigma0, Sigma_w, gamma = _gaussian_draws(n, m, seed, gamma)
+    return LQR(0.5 * A0, B, Q, R, Sigma0, Sigma_w, gamma)
 
 
 def stable_random_system(n, m, seed, rho=0.95, gamma=0.9):
-    """A well-conditioned random family for timing and scaling studies.
+    """A random family that stays well posed at every size (timing and scaling studies).
 
-    :func:`random_system` draws ``A = 0.5 randn(n, n)``, whose spectral radius
-    grows like ``0.5 sqrt(n)``: with one input its Riccati solution has norm
-    ~1e9 at n = 16 and cannot be computed in float64 from n of about 32 on.
-    This family keeps every size well posed: from a fresh generator seeded
-    with ``seed``, ``A0 = randn(n, n)``, ``A = rho A0 / rho(A0)`` (open-loop
-    Schur stable, so ``K = 0`` is stabilizing), ``B = randn(n, m) / sqrt(n)``,
-    ``Q = M M'/n + 0.1 I``, ``R = N N' + 0.5 I``, ``Sigma_w = 0.2 I``,
-    ``Sigma0 = 0.5 I``, in that order.
+    :func:`random_system`'s ``A`` has spectral radius about ``0.5 sqrt(n)``
+    (with one input its Riccati solution is not computable in float64 from
+    n of about 32 on). Here, with the same draws, ``A = rho A0 / rho(A0)``
+    (Schur stable, ``K = 0`` is stabilizing) and ``B = randn(n, m) / sqrt(n)``.
 
     Parameters
     ----------
-    n, m : int
-        State and input dimensions, positive.
-    seed : int
-        Seed of the generator.
-    rho : float
-        Open-loop spectral radius, in (0, 1).
-    gamma : float
-        Discount factor in (0, 1).
+    n, m, seed : int
+        State and input dimensions (positive), seed of the generator.
+    rho, gamma : float
+        Open-loop spectral radius and discount factor, in (0, 1).
 
     Returns
     -------
     LQR
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import systems
+    >>> lqr = systems.stable_random_system(8, 1, seed=0)
+    >>> lqr.is_stabilizing(torch.zeros(1, 8, dtype=torch.float64))
+    True
     """
-    n, m, seed, gamma = _random_args(n, m, seed, gamma)
+    A0, B, Q, R, Sigma0, Sigma_w, gamma = _gaussian_draws(n, m, seed, gamma)
     rho = float(rho)
     if not 0 < rho < 1:
         raise LQRInputError(f"rho must lie in (0, 1), got {rho}")
-    A0, B, Q, R = _gaussian_draws(n, m, seed)
     A = rho * A0 / torch.linalg.eigvals(A0).abs().max()
-    eye = torch.eye(n, dtype=torch.float64)
-    return _make_lqr(A, B / math.sqrt(n), Q, R, 0.5 * eye, 0.2 * eye, gamma)
-
-
+    return LQR(A, B / math.sqrt(B.shape[0]), Q, R, Sigma0, Sigma_w, gamma)

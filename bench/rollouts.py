@@ -117,8 +117,8 @@ def zeroth_order(rollouts, loop_rollouts, repeats):
     print(f"   per-rollout Python loop:   {t_l:8.3f} s  (EXTRAPOLATED from {loop_rollouts} rollouts)")
     print(f"   ratio loop / batched:      {t_l / t_b:8.1f}")
     print(f"   target < 10 s: {'PASS' if t_b < 10 else 'FAIL'}")
-    g = lqr.grad(K)
-    print(f"   relative error vs lqr.grad: batched {float(torch.linalg.norm(est.value - g) / torch.linalg.norm(g)):.3g}"
+    g, est_g = lqr.grad(K).reshape(-1), est.value.reshape(-1)  # m = 1: vec(K) and the row agree
+    print(f"   relative error vs lqr.grad: batched {float(torch.linalg.norm(est_g - g) / torch.linalg.norm(g)):.3g}"
           f" (truncation at tau = {HORIZON} biases it), loop ({loop_rollouts} rollouts)"
           f" {float(np.linalg.norm(g_loop - g.numpy()) / np.linalg.norm(g.numpy())):.3g}")
 

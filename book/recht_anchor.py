@@ -37,11 +37,8 @@ import numpy as np
 import scipy.linalg
 import torch
 
-from lqrlib.lqr import LQR
-from lqrlib.sampling.environment import LQRSimulator
-from lqrlib.sampling.nominal import identify
-from lqrlib.sampling.qfunction import Transitions, collect_transitions
-from lqrlib.sampling.rollouts import run_policy
+from lqrlib import LQR
+from lqrlib.sampling import LQRSimulator, collect_transitions, identify, rollout
 from sample_efficiency import Trace  # the book's protocol module, next to this one
 
 __all__ = ["RechtAnchor", "recht_anchor", "recht_cost", "recht_simulator"]
@@ -55,14 +52,22 @@ NOISE_STD = 1e-2
 
 
 def recht_simulator():
-    """Recht's double integrator as an environment: fixed ``x0 = (-1, 0)``, noise ``1e-2 randn``, undiscounted."""
+    """Recht's double integrator as an environment: fixed ``x0 = (-1, 0)``, noise ``1e-2 randn``.
+
+    Its ``gamma`` (0.9) is a placeholder, as is ``Sigma0`` (fixed ``x0``): Recht's
+    score is undiscounted, the sum of the recorded stage costs (:func:`_returns`).
+    """
 
     def t(a):
         return torch.tensor(a, dtype=torch.float64)
 
-    # gamma of the LQR object is a placeholder (the simulator's task is undiscounted); Sigma0 is unused (fixed x0)
     lqr = LQR(t(A_RECHT), t(B_RECHT), t(Q_RECHT), t(R_RECHT), t(np.eye(2)), t(NOISE_STD**2 * np.eye(2)), 0.9)
-    return LQRSimulator(lqr, x0=(-1.0, 0.0), gamma=1.0)
+    return LQRSimulator(lqr, x0=(-1.0, 0.0))
+
+
+def _returns(r):
+    """Recht's undiscounted returns of recorded rollouts ``r``: the sums of their stage costs."""
+    return r.costs.sum(0)
 
 
 def _riccati_gain(A, B, Q, R):
@@ -118,11 +123,11 @@ def _policy_gradient(env, rel, seeds, max_rollouts, batch, sigma, lr, seed):
     used = 0
     while used + batch <= max_rollouts:
         gains = Ks.repeat_interleave(batch, 0)
-        r = run_policy(env, gains, seeds * batch, HORIZON, gen, explore=sigma, record=True)
+        r = rollout(env, gains, seeds * batch, HORIZON, gen, explore=sigma, record=True)
         X, U = r.states[:-1], r.inputs  # (T, S*b, n), (T, S*b, m)
         eta = (U + (gains * X.unsqueeze(-2)).sum(-1)) / sigma  # u = -K x + sigma eta
         score = -(eta.unsqueeze(-1) * X.unsqueeze(-2)).sum(0) / sigma  # sum_t d log pi / dK, (S*b, m, n)
-        R = r.returns.reshape(seeds, batch)
+        R = _returns(r).reshape(seeds, batch)
         adv = (R - R.mean(1, keepdim=True)).reshape(-1, 1, 1)
         g = (adv * score).reshape(seeds, batch, 1, 2).mean(1)
         g = torch.nan_to_num(g, nan=0.0, posinf=0.0, neginf=0.0)
@@ -144,7 +149,7 @@ def _random_search(env, rel, seeds, max_rollouts, directions, radius, step, seed
         delta = torch.randn(seeds, directions, 1, 2, generator=gen, dtype=torch.float64)
         gains = torch.cat([(Ks[:, None] + radius * delta).reshape(-1, 1, 2),
                            (Ks[:, None] - radius * delta).reshape(-1, 1, 2)])
-        ret = run_policy(env, gains, 2 * seeds * directions, HORIZON, gen).returns
+        ret = _returns(rollout(env, gains, 2 * seeds * directions, HORIZON, gen, record=True))
         half = seeds * directions
         plus, minus = ret[:half].reshape(seeds, directions), ret[half:].reshape(seeds, directions)
         sd = torch.cat([plus, minus], 1).std(1).clamp(min=1e-12)
@@ -162,11 +167,11 @@ def _nominal(env, rel, seeds, max_rollouts, seed):
     rolls, errs = [], []
     for s in range(seeds):
         gen = torch.Generator().manual_seed(seed + s)
-        data = [collect_transitions(env, torch.zeros(1, 2, dtype=torch.float64), 1, HORIZON, gen, 1.0)
+        data = [collect_transitions(env, torch.zeros(1, 2, dtype=torch.float64), 1, HORIZON, gen, 1.0).moments()
                 for _ in range(grid[-1])]
         r, e = [0.0], [math.inf]
         for b in grid:
-            A_hat, B_hat = (t.numpy() for t in identify(Transitions.cat(data[:b])))
+            A_hat, B_hat = (t.numpy() for t in identify(sum(data[1:b], data[0])))
             try:
                 err = rel(_riccati_gain(A_hat, B_hat, Q_RECHT, R_RECHT))
             except (ValueError, np.linalg.LinAlgError):

@@ -22,11 +22,11 @@ a gain that is not gamma-stabilizing (that learner stops there).
 * ``"gauss_newton"``: ``K <- K - G_hat^{-1} E_hat`` (Hewer / Bradtke et al. 1994);
 * ``"newton"``: ``K <- K + D_hat``, the sampled exact-Newton direction, unit step;
 * ``"gauss_newton_reuse"``, ``"newton_reuse"``: the same directions from ALL
-  transitions collected so far (off-policy LSTD-Q on the pooled
-  :class:`~lqrlib.sampling.Moments`, updated recursively), up to 20 steps per
+  transitions collected so far (off-policy LSTD-Q on the pooled moments,
+  ``Transitions.moments()`` added up), up to 20 steps per
   batch on the pool, each guarded: the largest ``a`` in ``1, 1/2, ..., 1/32``
-  for which the estimated cost (:func:`~lqrlib.sampling.estimated_cost`, same
-  data) of ``K + a D`` is finite, positive and at most twice that of ``K``,
+  for which the estimated cost (``QFunction.cost`` of :func:`~lqrlib.sampling.q_function`,
+  same data) of ``K + a D`` is finite, positive and at most twice that of ``K``,
   and its ``G_hat`` positive definite; otherwise no step;
 * ``"nominal"``: least-squares ``(A, B)`` and the Riccati gain, fitted after
   each batch to exactly the pooled transitions that ``"gauss_newton_reuse"``
@@ -47,22 +47,22 @@ import torch
 
 from lqrlib import systems
 from lqrlib._validation import check_positive_float, check_positive_int
-from lqrlib.errors import LQRInputError
-from lqrlib.linalg import unvec
-from lqrlib.sampling._common import check_gain
-from lqrlib.sampling.environment import GAUSSIAN, LQRSimulator, as_noise
-from lqrlib.sampling.newton import hessian_from_transitions, newton_from_transitions
-from lqrlib.sampling.nominal import identify, nominal_gain
-from lqrlib.sampling.qfunction import (
-    Moments,
-    _value,
+from lqrlib.errors import LQRInputError, NotStabilizingError
+from lqrlib.linalg import unvec, vec
+from lqrlib.sampling import (
+    LQRSimulator,
+    Noise,
     collect_transitions,
     gauss_newton_direction,
-    lstdq,
+    identify,
     natural_direction,
+    newton_direction,
+    nominal_gain,
+    q_function,
+    rollout,
+    sampled_hessian,
+    zeroth_order_gradient,
 )
-from lqrlib.sampling.rollouts import run_policy
-from lqrlib.sampling.zeroth_order import zeroth_order_gradient
 
 __all__ = [
     "ESTIMATORS",
@@ -217,6 +217,19 @@ def fit_slope(budgets, errors):
     return float(np.polyfit(np.log(b[ok]), np.log(e[ok]), 1)[0])
 
 
+def _stabilizing_gain(lqr, K, name):
+    """``K`` as a gain of ``lqr``, refused unless gamma-stabilizing (the referee's check)."""
+    K = lqr.as_gain(K, name)
+    if not lqr.is_stabilizing(K):
+        raise NotStabilizingError(f"{name} is not gamma-stabilizing (rho = {lqr.discounted_radius(K):.6g})")
+    return K
+
+
+def _matrix(g, m, n):
+    """A gradient as an m x n matrix (``lqr.grad`` may give vec(K)-ordered vectors)."""
+    return unvec(g, m, n) if g.dim() == 1 else g
+
+
 def _referee(lqr):
     J_star = float(lqr.cost(lqr.optimal_gain()))
 
@@ -232,7 +245,7 @@ def _zo_or_nan(env, K, directions, radius, horizon, gen, crn):
     try:
         return zeroth_order_gradient(env, K, directions, radius, horizon, gen, common_random_numbers=crn).value
     except LQRInputError:
-        return torch.full((K.numel(),), math.nan, dtype=K.dtype, device=K.device)
+        return torch.full_like(K, math.nan)
 
 
 def _zeroth_order(env, rel_error, K0, seeds, horizon, max_rollouts, directions, radius, step, crn, seed0):
@@ -242,14 +255,13 @@ def _zeroth_order(env, rel_error, K0, seeds, horizon, max_rollouts, directions, 
     e0 = rel_error(K0)
     rolls, errs = [[0.0] for _ in range(seeds)], [[e0] for _ in range(seeds)]
     used, per_iter = 0, 2 * directions
-    m, n = K0.shape
     while used + per_iter <= max_rollouts and alive.any():
         idx = np.nonzero(alive)[0]
         try:
             g = zeroth_order_gradient(env, Ks[idx], directions, radius, horizon, gen, common_random_numbers=crn).value
         except LQRInputError:  # some seed's rollouts diverged: estimate seed by seed, a diverged seed gets nan
             g = torch.stack([_zo_or_nan(env, Ks[s], directions, radius, horizon, gen, crn) for s in idx])
-        Ks[idx] = Ks[idx] - step * unvec(g, m, n)
+        Ks[idx] = Ks[idx] - step * g
         used += per_iter
         for s in idx:
             err = rel_error(Ks[s])
@@ -271,13 +283,13 @@ GUARD_GROWTH = 2.0
 def _estimated_cost(mo, K, gamma):
     """``J_hat(K)`` on the moments ``mo``; inf unless it is finite and positive and ``G_hat`` positive definite."""
     try:
-        q = lstdq(mo, K, gamma)
+        q = q_function(mo, K, gamma)
     except LQRInputError:
         return math.inf
     G = (q.G + q.G.mT) / 2
     if not bool(torch.isfinite(q.Theta).all()) or float(torch.linalg.eigvalsh(G)[0]) <= 0:
         return math.inf
-    j = float(torch.trace(_value(q.Theta, K) @ mo.Sigma0) + q.q0)
+    j = q.cost
     return j if j > 0 else math.inf
 
 
@@ -295,8 +307,8 @@ def _guarded_step(mo, K, D, gamma, max_halvings=5, growth=GUARD_GROWTH):
 
 def _direction(mo, K, rule, gamma, nat_step):
     if rule == "newton":
-        return newton_from_transitions(mo, K, gamma).value
-    q = lstdq(mo, K, gamma)
+        return newton_direction(mo, K, gamma).value
+    q = q_function(mo, K, gamma)
     if rule == "natural":
         return nat_step / (2 * float(torch.linalg.eigvalsh(q.G).max())) * natural_direction(q)
     return gauss_newton_direction(q)
@@ -325,7 +337,7 @@ def _q_learner(env, rel_error, learner, K0, seed, *, horizon, max_rollouts, batc
         k += 1
         used += b
         try:
-            mo = Moments.of(collect_transitions(env, K, b, horizon, gen, explore))
+            mo = collect_transitions(env, K, b, horizon, gen, explore).moments()
         except LQRInputError:  # the behaviour gain diverged
             r.append(float(used))
             e.append(math.inf)
@@ -363,13 +375,13 @@ def _measured_cost(env, K, rollouts, horizon, gen):
     if not bool(torch.isfinite(K).all()):
         return math.inf
     try:
-        return float(run_policy(env, K, rollouts, horizon, gen).returns.mean())
+        return float(rollout(env, K, rollouts, horizon, gen).returns.mean())
     except LQRInputError:
         return math.inf
 
 
 def tune_zeroth_order_step(lqr, K0, steps, seeds=4, horizon=60, max_rollouts=4000, directions=20, radius=0.05,
-                           common_random_numbers=False, noise=GAUSSIAN, seed=1000, eval_rollouts=400):
+                           common_random_numbers=False, noise="gaussian", seed=1000, eval_rollouts=400):
     """Pick a zeroth-order step from ``steps`` on tuning seeds, without the model.
 
     Each candidate runs zeroth-order policy gradient on the simulator for
@@ -385,7 +397,7 @@ def tune_zeroth_order_step(lqr, K0, steps, seeds=4, horizon=60, max_rollouts=400
         The candidate with the lowest score.
     """
     env = LQRSimulator(lqr, noise)
-    K0 = check_gain(lqr, K0)
+    K0 = _stabilizing_gain(lqr, K0, "K0")
     best, best_score = None, math.inf
     for step in steps:
         _, Ks = _zeroth_order(env, lambda K: 0.0 if bool(torch.isfinite(K).all()) else math.inf, K0, seeds,
@@ -404,7 +416,7 @@ def tune_zeroth_order_step(lqr, K0, steps, seeds=4, horizon=60, max_rollouts=400
 
 def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners=LEARNERS, explore=1.0,
                       directions=20, radius=0.05, zo_step=1e-3, zo_max_rollouts=None, batch0=2.0, growth=1.5,
-                      nat_step=0.5, noise=GAUSSIAN, seed=0, environment=None):
+                      nat_step=0.5, noise="gaussian", seed=0, environment=None):
     """Rollouts needed by each learner to reach a relative cost error (the chapter's experiment).
 
     Parameters
@@ -444,14 +456,14 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners
     -------
     SampleEfficiency
     """
-    K0 = check_gain(lqr, K0)
+    K0 = _stabilizing_gain(lqr, K0, "K0")
     seeds = check_positive_int(seeds, "seeds")
     horizon = check_positive_int(horizon, "horizon")
     max_rollouts = check_positive_int(max_rollouts, "max_rollouts", minimum=2)
     zo_max = max_rollouts if zo_max_rollouts is None else check_positive_int(zo_max_rollouts, "zo_max_rollouts", 2)
     explore = check_positive_float(explore, "explore")
     zo_step = check_positive_float(zo_step, "zo_step")
-    noise = as_noise(noise)
+    noise = noise if isinstance(noise, Noise) else Noise(noise)
     learners = tuple(learners)
     bad = [k for k in learners if k not in LEARNERS]
     if bad or not learners:
@@ -489,7 +501,7 @@ def sample_efficiency(lqr, K0, seeds=10, horizon=60, max_rollouts=4096, learners
 ESTIMATORS = ("zeroth_order", "zeroth_order_crn", "lstdq", "sigma", "hessian", "newton", "nominal")
 
 
-def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.05, seed=0, noise=GAUSSIAN):
+def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.05, seed=0, noise="gaussian"):
     """Relative errors of each estimator against its closed form, for growing sample sizes.
 
     Parameters
@@ -515,7 +527,7 @@ def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.0
         direction vs ``-hessian^{-1} grad``), ``"nominal"`` (``[A_hat, B_hat]``).
         All but zeroth order come from the same exploring transitions.
     """
-    K = check_gain(lqr, K)
+    K = _stabilizing_gain(lqr, K, "K")
     seeds = check_positive_int(seeds, "seeds")
     sizes = [check_positive_int(s, "sizes", minimum=2) for s in sizes]
     env = LQRSimulator(lqr, noise)
@@ -527,21 +539,22 @@ def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.0
 
     out = {k: np.empty((seeds, len(sizes))) for k in ESTIMATORS}
     GE = torch.cat([pt.G, pt.E], 1)
-    D_true = -unvec(torch.linalg.solve(pt.hessian, pt.grad), m, n)
+    grad = _matrix(pt.grad, m, n)
+    D_true = -unvec(torch.linalg.solve(pt.hessian, vec(grad)), m, n)
     for s in range(seeds):
         for j, N in enumerate(sizes):
             gen = torch.Generator(device=lqr.device).manual_seed(seed + 1000 * s + j)
             for crn, key in ((False, "zeroth_order"), (True, "zeroth_order_crn")):
                 g = zeroth_order_gradient(env, K, N // 2, radius, horizon, gen, common_random_numbers=crn).value
-                out[key][s, j] = rel(g, pt.grad)
+                out[key][s, j] = rel(g, grad)
             tr = collect_transitions(env, K, N, horizon, gen, explore)
-            q = lstdq(tr, K, lqr.gamma)
+            q = q_function(tr, K, lqr.gamma)
             out["lstdq"][s, j] = rel(torch.cat([q.G, q.E], 1), GE)
             out["nominal"][s, j] = rel(torch.cat(identify(tr), 1), torch.cat([lqr.A, lqr.B], 1))
-            h = hessian_from_transitions(tr, K, lqr.gamma)
+            h = sampled_hessian(tr, K, lqr.gamma)
             out["sigma"][s, j] = rel(h.extra["Sigma"], pt.Sigma)
             out["hessian"][s, j] = rel(h.value, pt.hessian)
-            out["newton"][s, j] = rel(newton_from_transitions(tr, K, lqr.gamma).value, D_true)
+            out["newton"][s, j] = rel(newton_direction(tr, K, lqr.gamma).value, D_true)
     return out
 
 

@@ -43,6 +43,24 @@ def rel(a, b):
     return float(torch.linalg.norm((a - b).flatten()) / torch.linalg.norm(b.flatten()))
 
 
+def truncated_cost(lqr, K, T):
+    """``E J_tau(K) = J(K) - truncation_bias``, the expected truncated return."""
+    return float(lqr.cost(K)) - S.truncation_bias(lqr, K, T)
+
+
+def transitions(lqr, K, N, T, seed, explore=1.0):
+    return S.collect_transitions(lqr, K, N, T, seed, explore=explore)
+
+
+def q_at(lqr, K, N, T, seed, explore=1.0):
+    """LSTD-Q from fresh exploring rollouts at the gain itself."""
+    return S.q_function(transitions(lqr, K, N, T, seed, explore), K, lqr.gamma)
+
+
+def grad_vec(pt):
+    return vec(pt.grad) if pt.grad.dim() == 2 else pt.grad
+
+
 # -- the double integrator -------------------------------------------------
 
 
@@ -94,7 +112,7 @@ def test_truncation_bias_matches_an_independent_sum(di, K_di):
         for t in range(T):
             partial += 0.9**t * float(torch.trace(QK @ cov))
             cov = pt.Acl @ cov @ pt.Acl.mT + di.Sigma_w
-        assert S.truncated_cost(di, K_di, T) == pytest.approx(partial, rel=1e-10)
+        assert truncated_cost(di, K_di, T) == pytest.approx(partial, rel=1e-10)
         assert S.truncation_bias(di, K_di, T) >= 0
     # geometric decay: bias(2T) / bias(T) is about gamma^T times a ratio of bounded numbers
     b20, b40 = S.truncation_bias(di, K_di, 20), S.truncation_bias(di, K_di, 40)
@@ -105,7 +123,7 @@ def test_mean_return_is_the_truncated_cost(di, K_di):
     T, N = 12, 40000
     r = S.rollout(di, K_di, N, T, 11)
     se = float(r.returns.std()) / math.sqrt(N)
-    assert abs(float(r.returns.mean()) - S.truncated_cost(di, K_di, T)) < 4 * se
+    assert abs(float(r.returns.mean()) - truncated_cost(di, K_di, T)) < 4 * se
     # and the truncation bias at T = 12 is visible against J at this precision
     assert S.truncation_bias(di, K_di, T) > 4 * se
 
@@ -153,7 +171,7 @@ def test_zeroth_order_counts_and_batches(di, K_di):
     assert (e1.rollouts, e1.transitions) == (10, 70)
     Ks = torch.stack([K_di, 0.5 * K_di])
     eb = S.zeroth_order_gradient(di, Ks, 3000, 0.02, 80, 1, common_random_numbers=True)
-    assert eb.value.shape == (2, 2) and eb.rollouts == 12000
+    assert eb.value.shape == (2, 1, 2) and eb.rollouts == 12000  # one m x n gradient per gain
     for k, gk in zip(Ks, eb.value):
         assert rel(gk, di.grad(k)) < 0.1
 
@@ -175,7 +193,7 @@ def test_lstdq_is_exact_without_noise(system, di, random_lqr, stabilizing_gain):
     else:
         lqr = _noise_free(random_lqr(4, 2, 3))
         K, ex = stabilizing_gain(lqr, 3), 1.0
-    q = S.q_function(lqr, K, 5, 10, 0, explore=ex)
+    q = q_at(lqr, K, 5, 10, 0, explore=ex)
     pt = lqr.at(K)
     assert rel(q.G, pt.G) < 1e-8
     assert rel(q.E, pt.E) < 1e-8
@@ -191,20 +209,21 @@ def test_lstdq_off_policy_target_gain(di, K_di):
     lqr = _noise_free(di)
     tr = S.collect_transitions(lqr, K_di, 4, 10, 1, explore=1.0)
     K2 = torch.tensor([[0.4, 1.5]], dtype=torch.float64)
-    q = S.lstdq(tr, K2, lqr.gamma)
+    q = S.q_function(tr, K2, lqr.gamma)
     assert rel(q.E, lqr.at(K2).E) < 1e-8 and rel(q.G, lqr.at(K2).G) < 1e-8
 
 
 def test_lstdq_error_falls_like_root_n(di, K_di):
     pt = di.at(K_di)
     errs = {N: [rel(torch.cat([q.G, q.E], 1), torch.cat([pt.G, pt.E], 1))
-                for q in (S.q_function(di, K_di, N, 20, s, explore=1.0) for s in SEEDS)] for N in (4, 256)}
+                for q in (q_at(di, K_di, N, 20, s) for s in SEEDS)] for N in (4, 256)}
     assert median_ratio(errs[4], errs[256]) <= 0.4
 
 
 def test_sigma_error_falls_like_root_n(di, K_di):
     Sig = di.at(K_di).Sigma
-    errs = {N: [rel(S.estimate_sigma(di, K_di, N, 120, s).value, Sig) for s in SEEDS] for N in (20, 1280)}
+    errs = {N: [rel(S.state_covariance(transitions(di, K_di, N, 60, s), K_di, di.gamma), Sig) for s in SEEDS]
+            for N in (20, 1280)}
     assert median_ratio(errs[20], errs[1280]) <= 0.4
 
 
@@ -216,7 +235,7 @@ def test_sampled_hessian_error_falls_and_it_holds_lambda(di, K_di):
     H_gn = di.gauss_newton(K_di)
     errs = {}
     for N in (40, 2560):
-        errs[N] = [rel(S.sampled_hessian(di, K_di, N, 80, s, explore=1.0).value, H) for s in SEEDS[:8]]
+        errs[N] = [rel(S.sampled_hessian(transitions(di, K_di, N, 80, s), K_di, di.gamma).value, H) for s in SEEDS[:8]]
     assert median_ratio(errs[40], errs[2560]) <= 0.4
     # the estimate is far closer to H + gamma Lambda than to the Gauss-Newton part alone
     assert np.median(errs[2560]) < 0.2 * rel(H_gn, H)
@@ -224,12 +243,12 @@ def test_sampled_hessian_error_falls_and_it_holds_lambda(di, K_di):
 
 def test_newton_direction_converges(di, K_di):
     pt = di.at(K_di)
-    D = -torch.linalg.solve(pt.hessian, pt.grad)
-    est = S.newton_direction(di, K_di, 4000, 80, 0, explore=1.0)
+    D = -torch.linalg.solve(pt.hessian, grad_vec(pt))
+    est = S.newton_direction(transitions(di, K_di, 4000, 80, 0), K_di, di.gamma)
     assert est.value.shape == (1, 2) and not est.extra["fallback"]
     assert rel(vec(est.value), D) < 0.1
     # a descent direction: <grad, D> < 0
-    assert float(pt.grad @ vec(est.value)) < 0
+    assert float(grad_vec(pt) @ vec(est.value)) < 0
     assert (est.rollouts, est.transitions) == (4000, 320000)
 
 
@@ -266,7 +285,7 @@ def test_bad_input_raises(di, K_di):
     with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
         S.zeroth_order_gradient(di, unstable, 10, 0.1, 5, 0)
     with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
-        S.q_function(di, unstable, 10, 5, 0, explore=1.0)
+        S.collect_transitions(di, unstable, 10, 5, 0, explore=1.0)
     with pytest.raises(LQRInputError, match="n_rollouts must be a positive integer"):
         S.rollout(di, K_di, 0, 5, 0)
     with pytest.raises(LQRInputError, match="horizon must be a positive integer"):
@@ -292,7 +311,11 @@ def test_bad_input_raises(di, K_di):
     with pytest.raises(LQRInputError, match="generator must be"):
         S.rollout(di, K_di, 10, 5, "seed")
     with pytest.raises(LQRInputError, match="transitions must number at least"):
-        S.q_function(di, K_di, 1, 3, 0, explore=1.0)
+        q_at(di, K_di, 1, 3, 0)
+    with pytest.raises(LQRInputError, match="transitions must be a Transitions or Moments"):
+        S.q_function([], K_di, 0.9)
+    with pytest.raises(LQRInputError, match="K must hold one gain or n_rollouts=10 gains"):
+        S.rollout(di, torch.stack([K_di] * 3), 10, 5, 0)
     with pytest.raises(NotStabilizingError, match="gamma-stabilizing"):
         S.truncation_bias(di, unstable, 5)
     with pytest.raises(LQRInputError, match="learners must be"):
@@ -305,18 +328,18 @@ def test_mean_return_with_correlated_noise(random_lqr, stabilizing_gain):
     T, N = 15, 40000
     r = S.rollout(lqr, K, N, T, 2)
     se = float(r.returns.std()) / math.sqrt(N)
-    assert abs(float(r.returns.mean()) - S.truncated_cost(lqr, K, T)) < 4 * se
+    assert abs(float(r.returns.mean()) - truncated_cost(lqr, K, T)) < 4 * se
     r_t = S.rollout(S.LQRSimulator(lqr, S.Noise("student-t", 5)), K, N, T, 3)  # same covariances: same mean
     se_t = float(r_t.returns.std()) / math.sqrt(N)
-    assert abs(float(r_t.returns.mean()) - S.truncated_cost(lqr, K, T)) < 4 * se_t
+    assert abs(float(r_t.returns.mean()) - truncated_cost(lqr, K, T)) < 4 * se_t
 
 
 def test_estimators_respect_float32(di, K_di):
     f32 = LQR(*(t.float() for t in (di.A, di.B, di.Q, di.R, di.Sigma0, di.Sigma_w)), di.gamma)
     K = K_di.float()
     g = S.zeroth_order_gradient(f32, K, 200, 0.05, 30, 0).value
-    q = S.q_function(f32, K, 20, 30, 0, explore=1.0)
-    h = S.sampled_hessian(f32, K, 20, 30, 0, explore=1.0).value
+    q = q_at(f32, K, 20, 30, 0)
+    h = S.sampled_hessian(transitions(f32, K, 20, 30, 0), K, f32.gamma).value
     A_hat, _ = S.identify(S.collect_transitions(f32, K, 5, 30, 0, 1.0))
     assert all(t.dtype == torch.float32 for t in (g, q.G, q.E, h, A_hat))
     assert rel(q.G.double(), di.at(K_di).G) < 0.1

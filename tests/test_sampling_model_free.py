@@ -83,20 +83,18 @@ def test_every_estimator_runs_on_transitions_alone(di):
     with pytest.raises(LQRInputError, match="common_random_numbers needs a simulator"):
         S.zeroth_order_gradient(env, K_DI, 4, 0.05, 10, 1, common_random_numbers=True)
     tr = S.collect_transitions(env, K_DI, 200, 60, 2, explore=1.0)
-    q = S.lstdq(tr, K_DI, env.gamma)
+    q = S.q_function(tr, K_DI, env.gamma)
     assert rel(q.E, pt.E) < 0.2 and rel(q.G, pt.G) < 0.2
-    assert rel(S.q_function(env, K_DI, 200, 60, 3, explore=1.0).G, pt.G) < 0.2
-    assert rel(S.estimate_sigma(env, K_DI, 200, 60, 4).value, pt.Sigma) < 0.3
-    assert rel(S.lstd_sigma(tr, K_DI, env.gamma), pt.Sigma) < 0.3
-    assert abs(S.estimated_cost(tr, K_DI, env.gamma) / float(di.cost(K_DI)) - 1) < 0.3
-    h = S.sampled_hessian(env, K_DI, 200, 60, 5, explore=1.0)
+    assert rel(S.state_covariance(tr, K_DI, env.gamma), pt.Sigma) < 0.3
+    assert abs(q.cost / float(di.cost(K_DI)) - 1) < 0.3
+    h = S.sampled_hessian(S.collect_transitions(env, K_DI, 200, 60, 5, explore=1.0), K_DI, env.gamma)
     assert rel(h.value, pt.hessian) < 0.3
-    D = S.newton_direction(env, K_DI, 200, 60, 6, explore=1.0).value
+    D = S.newton_direction(S.collect_transitions(env, K_DI, 200, 60, 6, explore=1.0), K_DI, env.gamma).value
     D_true = -unvec(torch.linalg.solve(pt.hessian, pt.grad), 1, 2)
     assert rel(D, D_true) < 0.3
     A_hat, B_hat = S.identify(tr)
     assert rel(torch.cat([A_hat, B_hat], 1), torch.cat([di.A, di.B], 1)) < 0.05
-    K_nom = S.nominal_gain(S.Moments.of(tr), di.Q, di.R, env.gamma).value  # the cost weights are known
+    K_nom = S.nominal_gain(tr.moments(), di.Q, di.R, env.gamma).value  # the cost weights are known
     assert rel(K_nom, di.optimal_gain()) < 0.05
 
 
@@ -120,7 +118,7 @@ def _hessian_errors(lqr, K, explore, horizon, seeds=8):
         hs, ds = [], []
         for s in range(seeds):
             tr = S.collect_transitions(env, K, N, horizon, 7919 * N + s, explore)
-            est = S.newton_from_transitions(tr, K, env.gamma)
+            est = S.newton_direction(tr, K, env.gamma)
             hs.append(rel(est.extra["hessian"], pt.hessian))
             ds.append(rel(est.value, D_true))
         eh.append(np.median(hs))
@@ -165,7 +163,7 @@ def test_hessian_identity_holds_with_exact_quantities(random_lqr, stabilizing_ga
     assert rel(H, pt.hessian) < 1e-12
 
 
-def test_lstd_sigma_and_hessian_are_exact_without_noise_given_the_start_covariance(di):
+def test_state_covariance_and_hessian_are_exact_without_noise_given_the_start_covariance(di):
     """Noise-free: LSTD evaluates the Sigma of the sample start covariance exactly, off-policy."""
     from lqrlib import LQR
 
@@ -174,20 +172,22 @@ def test_lstd_sigma_and_hessian_are_exact_without_noise_given_the_start_covarian
     S0 = tr.x0.mT @ tr.x0 / tr.rollouts
     sample = LQR(di.A, di.B, di.Q, di.R, S0, torch.zeros_like(di.Sigma_w), di.gamma)
     K2 = torch.tensor([[0.4, 1.2]], dtype=torch.float64)  # off-policy target
-    assert rel(S.lstd_sigma(tr, K2, di.gamma), sample.at(K2).Sigma) < 1e-9
-    h = S.hessian_from_transitions(tr, K2, di.gamma)
+    assert rel(S.state_covariance(tr, K2, di.gamma), sample.at(K2).Sigma) < 1e-9
+    h = S.sampled_hessian(tr, K2, di.gamma)
     assert rel(h.value, sample.hessian(K2)) < 1e-8
 
 
 def test_moments_pool_is_the_moments_of_the_pooled_transitions(di):
     a = S.collect_transitions(di, K_DI, 3, 10, 0, explore=1.0)
     b = S.collect_transitions(di, 0.5 * K_DI, 4, 10, 1, explore=1.0)
-    pooled = S.Moments.of(a) + S.Moments.of(b)
-    direct = S.Moments.of(S.Transitions.cat([a, b]))
+    both = type(a)(*(torch.cat([getattr(a, f), getattr(b, f)]) for f in ("x", "u", "c", "x_next", "x0")), 7)
+    pooled, direct = a.moments() + b.moments(), both.moments()
     for f in ("FF", "FN", "Fc", "ZZ", "ZX", "S0"):
         torch.testing.assert_close(getattr(pooled, f), getattr(direct, f), rtol=1e-12, atol=1e-12)
     assert (pooled.count, pooled.rollouts) == (70, 7)
-    torch.testing.assert_close(S.lstdq(pooled, K_DI, 0.9).Theta, S.lstdq(S.Transitions.cat([a, b]), K_DI, 0.9).Theta)
+    torch.testing.assert_close(S.q_function(pooled, K_DI, 0.9).Theta, S.q_function(both, K_DI, 0.9).Theta)
+    for A, B in zip(S.identify(pooled), S.identify(both)):  # identification reads the same sums
+        torch.testing.assert_close(A, B, rtol=1e-10, atol=1e-12)
 
 
 def test_common_random_numbers_is_a_named_option_and_cuts_the_error(di):
@@ -212,5 +212,24 @@ def test_simulator_replays_noise_only_when_asked(di):
         env.step(torch.zeros(3, 1, dtype=torch.float64))
     with pytest.raises(LQRInputError, match="step called before reset"):
         S.LQRSimulator(di).step(torch.zeros(1, 1, dtype=torch.float64))
-    with pytest.raises(LQRInputError, match="noise is a property of the environment"):
-        S.as_environment(env, noise="gaussian")
+
+
+def test_gamma_is_a_discount_in_the_open_unit_interval_everywhere(di):
+    # one convention, LQR's: the simulator's gamma is the LQR's, and no environment may bring gamma = 1
+    assert S.LQRSimulator(di).gamma == di.gamma
+    with pytest.raises(TypeError, match="gamma"):
+        S.LQRSimulator(di, gamma=1.0)
+
+    class Undiscounted:
+        n, m, gamma, dtype, device = 2, 1, 1.0, torch.float64, "cpu"
+        reset = step = None
+
+    for estimator in (lambda env: S.rollout(env, K_DI, 2, 5, 0),
+                      lambda env: S.zeroth_order_gradient(env, K_DI, 2, 0.05, 5, 0),
+                      lambda env: S.collect_transitions(env, K_DI, 2, 5, 0, explore=1.0)):
+        with pytest.raises(LQRInputError, match="gamma must lie in the open interval"):
+            estimator(Undiscounted())
+    # an undiscounted finite-horizon score is the sum of the recorded stage costs
+    r = S.rollout(di, K_DI, 5, 8, 0, record=True)
+    disc = di.gamma ** torch.arange(8, dtype=torch.float64)
+    torch.testing.assert_close(r.returns, (disc[:, None] * r.costs).sum(0), rtol=1e-13, atol=0)

@@ -15,6 +15,7 @@ import torch
 import recht_anchor as anchor
 import sample_efficiency as SE
 from lqrlib import LQRInputError, systems
+from lqrlib.sampling import rollout
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +133,12 @@ def test_tuned_step_is_a_candidate_and_refuses_all_unstable(di):
 
 def test_recht_setting_and_score():
     env = anchor.recht_simulator()
-    assert env.gamma == 1.0
+    zero = torch.zeros(1, 2, dtype=torch.float64)
+    # Recht scores undiscounted: J_1 = x0'Q x0 = 1, and every later stage cost counts in full
+    one_step = anchor._returns(rollout(env, zero, 4, 1, 0, record=True))
+    torch.testing.assert_close(one_step, torch.ones(4, dtype=torch.float64))
+    r = rollout(env, zero, 4, anchor.HORIZON, 0, record=True)
+    assert bool((anchor._returns(r) > r.returns).all())  # the simulator's own returns are discounted
     x0 = env.reset(3, torch.Generator().manual_seed(0))
     torch.testing.assert_close(x0, torch.tensor([[-1.0, 0.0]] * 3, dtype=torch.float64))
     # one step from x0 with u = 0: x1 = A x0 + w, w = 1e-2 randn (covariance 1e-4 I)

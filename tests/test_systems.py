@@ -3,7 +3,6 @@
 import math
 from pathlib import Path
 
-import earthquake  # the building chapter's model and record (book/earthquake.py)
 import numpy as np
 import pytest
 import scipy.io
@@ -11,8 +10,9 @@ import scipy.linalg
 import scipy.signal
 import scipy.sparse
 import torch
-from earthquake import BuildingModel, shear_building_model
 
+import earthquake  # the building chapter's model and record (book/earthquake.py)
+from earthquake import BuildingModel, shear_building_model
 from lqrlib import systems
 from lqrlib.systems import load_slicot, pendulum, random_system, scalar, shear_building, slicot_building
 from lqrlib.systems.shear import _zoh as zoh

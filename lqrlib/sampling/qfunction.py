@@ -1,46 +1,12 @@
-"""The Q-function of a gain by least squares on transitions (LSTD-Q), and Sigma_K from rollouts.
+"""Estimators from transitions: LSTD-Q, ``Sigma_K``, sampled directions and Hessian, nominal control.
 
-For the gain ``K`` the state-action value function is a quadratic plus a constant,
-
-.. math::
-
-    Q_K(x, u) = z^\\top \\Theta z + q_0, \\qquad z = (x, u), \\qquad
-    q_0 = \\tfrac{\\gamma}{1-\\gamma} \\operatorname{tr}(P \\Sigma_w),
-
-.. math::
-
-    \\Theta = \\begin{bmatrix} Q + \\gamma A^\\top P A & \\gamma A^\\top P B \\\\
-                          \\gamma B^\\top P A & R + \\gamma B^\\top P B \\end{bmatrix},
-
-with ``P = P_K`` of Eq 8. So ``Theta_uu = G = R + gamma B'PB`` and
-``Theta_uu K - Theta_ux = R K - gamma B' P (A - B K) = E``: the Q-function holds
-exactly what the natural gradient (``2 E``) and Gauss-Newton / Hewer
-(``G^{-1} E``, Eq 19) need, without ``A`` or ``B``.
-
-LSTD-Q (Bradtke, Ydstie, Barto 1994; Lagoudakis and Parr 2003): the Bellman
-equation ``Q_K(x, u) = c(x, u) + gamma E[Q_K(x', -K x') | x, u]`` is linear in
-the coefficients ``theta`` of the features ``phi(z) = (z_i z_j)_{i<=j}, 1``;
-with the instruments ``phi(z_t)`` it gives the square system
-
-.. math::
-
-    \\Big[\\sum_t \\phi(z_t) (\\phi(z_t) - \\gamma \\phi(z'_t))^\\top\\Big] \\theta
-      = \\sum_t \\phi(z_t)\\, c_t, \\qquad z'_t = (x_{t+1}, -K x_{t+1}).
-
-It is consistent (the noise ``w_t`` is independent of the instrument and the
-constant feature absorbs ``q_0``), exact when ``Sigma_w = 0`` (the Bellman
-equation then holds sample by sample), and off-policy: the transitions may
-come from any exploring behaviour, and the same data give ``Theta`` for any
-target gain ``K`` (smoothly in ``K``, which :mod:`lqrlib.sampling.newton`
-uses). It needs no truncation correction: each transition is used as is.
-
-The same least-squares matrix with other right-hand sides evaluates other
-stage costs. With the cost ``x_i x_j`` the value of ``K`` is
-``Sigma_K[i, j]`` (``tr(M Sigma_K)`` is the discounted cost of ``x'Mx``), so
-the state covariance of Eq 18 of ANY target gain is estimated off-policy
-from the same transitions and the observed initial states
-(:func:`lstd_sigma`): ``Sigma_hat[i, j] = tr(P_ij Sigma0_hat) + q0_ij``.
-Everything here reads transitions only; nothing touches ``A`` or ``B``.
+``Q_K(x, u) = z' Theta z + q0``, ``z = (x, u)``, with ``Theta_uu = G`` and
+``Theta_uu K - Theta_ux = E``: what the natural gradient, Gauss-Newton (Eq 19)
+and Newton need, without ``A`` or ``B``. LSTD-Q (Bradtke, Ydstie and Barto
+1994; Lagoudakis and Parr 2003) solves the Bellman equation in the features
+``phi(z) = ((z_i z_j)_{i<=j}, 1)`` with the instruments ``phi(z_t)``: consistent,
+exact when ``Sigma_w = 0``, free of truncation bias, and off-policy (the same
+transitions evaluate any target gain, smoothly in it).
 """
 
 from __future__ import annotations
@@ -49,41 +15,19 @@ from dataclasses import dataclass
 
 import torch
 
-from .._validation import check_positive_float
+from .._validation import check_positive_float, check_positive_int
 from ..errors import LQRInputError
-from ._common import Estimate, check_count, check_horizon, env_gain
-from .environment import as_generator
-from .rollouts import run_policy
+from ..linalg import unvec, vec
+from ..lqr import LQR
+from .rollouts import Estimate, _as_generator, _env_gain, _run_policy
 
-__all__ = [
-    "Moments",
-    "QFunction",
-    "Transitions",
-    "collect_transitions",
-    "estimate_sigma",
-    "estimated_cost",
-    "gauss_newton_direction",
-    "lstd_sigma",
-    "lstdq",
-    "natural_direction",
-    "q_function",
-]
+__all__ = ["collect_transitions", "gauss_newton_direction", "identify", "natural_direction", "newton_direction",
+           "nominal_gain", "q_function", "sampled_hessian", "state_covariance"]
 
 
 @dataclass(frozen=True)
 class Transitions:
-    """Flattened transitions ``(x_t, u_t, c_t, x_{t+1})`` of rollouts, with their initial states.
-
-    Attributes
-    ----------
-    x, u, x_next : torch.Tensor, shapes (M, n), (M, m), (M, n)
-    c : torch.Tensor, shape (M,)
-        Stage costs ``x'Qx + u'Ru`` as observed.
-    x0 : torch.Tensor, shape (rollouts, n)
-        The initial state of each rollout (for values of the start distribution).
-    rollouts : int
-        Rollouts they came from.
-    """
+    """Flattened transitions ``(x_t, u_t, c_t, x_{t+1})`` (``count`` rows) and the initial state of each rollout."""
 
     x: torch.Tensor
     u: torch.Tensor
@@ -92,141 +36,21 @@ class Transitions:
     x0: torch.Tensor
     rollouts: int
 
-    @property
-    def count(self):
-        """Number of transitions ``M``."""
-        return int(self.x.shape[0])
+    count = property(lambda self: int(self.x.shape[0]))
 
-    @staticmethod
-    def cat(parts):
-        """Pool several batches of transitions (off-policy estimators may use them all)."""
-        parts = list(parts)
-        if not parts:
-            raise LQRInputError("parts must hold at least one Transitions")
-        return Transitions(*(torch.cat([getattr(p, f) for p in parts]) for f in ("x", "u", "c", "x_next", "x0")),
-                           sum(p.rollouts for p in parts))
-
-
-@dataclass(frozen=True)
-class QFunction:
-    """An estimated Q-function ``z' Theta z + q0`` of a gain ``K``.
-
-    Attributes
-    ----------
-    Theta : torch.Tensor, shape (n+m, n+m)
-    q0 : torch.Tensor, 0-d
-    K : torch.Tensor, shape (m, n)
-        The gain it evaluates.
-    rollouts, transitions : int
-        Samples used.
-    """
-
-    Theta: torch.Tensor
-    q0: torch.Tensor
-    K: torch.Tensor
-    rollouts: int
-    transitions: int
-
-    @property
-    def n(self):
-        return self.K.shape[-1]
-
-    @property
-    def G(self):
-        """``Theta_uu``, estimates ``G = R + gamma B'PB``."""
-        n = self.n
-        return self.Theta[n:, n:]
-
-    @property
-    def E(self):
-        """``Theta_uu K - Theta_ux``, estimates ``E = R K - gamma B'P Acl`` (Eq 16's residual)."""
-        n = self.n
-        return self.Theta[n:, n:] @ self.K - self.Theta[n:, :n]
-
-    @property
-    def P(self):
-        """``[I; -K]' Theta [I; -K]``, estimates the value matrix ``P`` of Eq 8."""
-        return _value(self.Theta, self.K)
-
-
-def _value(Theta, K):
-    n = K.shape[-1]
-    M = torch.cat([torch.eye(n, dtype=K.dtype, device=K.device), -K])
-    return M.mT @ Theta @ M
-
-
-def collect_transitions(system, K, n_rollouts, horizon, generator, explore):
-    """Run exploring rollouts ``u = -K x + explore * eta`` and return their transitions.
-
-    Parameters
-    ----------
-    system : environment or LQR
-        See :func:`lqrlib.sampling.rollout`.
-    K : array_like
-        The behaviour gain.
-    n_rollouts, horizon : int
-        Positive.
-    generator : torch.Generator or int
-    explore : float
-        Exploration standard deviation, positive (LSTD-Q and least-squares
-        identification need excited inputs).
-
-    Returns
-    -------
-    Transitions
-    """
-    env, K = env_gain(system, K)
-    n_rollouts = check_count(n_rollouts, "n_rollouts")
-    horizon = check_horizon(horizon)
-    explore = check_positive_float(explore, "explore")
-    gen = as_generator(generator, env.device)
-    r = run_policy(env, K, n_rollouts, horizon, gen, explore, record=True)
-    n, m = env.n, env.m
-    return Transitions(r.states[:-1].reshape(-1, n), r.inputs.reshape(-1, m), r.costs.reshape(-1),
-                       r.states[1:].reshape(-1, n), r.states[0], n_rollouts)
-
-
-def _features(z):
-    d = z.shape[-1]
-    i, j = torch.triu_indices(d, d, device=z.device)
-    return torch.cat([z[:, i] * z[:, j], torch.ones_like(z[:, :1])], dim=1)
-
-
-def _theta_matrix(coef, d):
-    i, j = torch.triu_indices(d, d, device=coef.device)
-    half = torch.where(i == j, coef[:-1], coef[:-1] / 2)
-    T = torch.zeros(d, d, dtype=coef.dtype, device=coef.device)
-    T = T.index_put((i, j), half)
-    T = T.index_put((j, i), half)
-    return T
-
-
-def _lift(K):
-    """The matrix ``L(K)`` with ``phi((x, -K x)) = L(K) psi(x)``, ``psi(x) = (x_a x_b)_{a<=b}, 1`` (quadratic in K)."""
-    m, n = K.shape
-    d = n + m
-    Mk = torch.cat([torch.eye(n, dtype=K.dtype, device=K.device), -K])  # z = Mk x
-    i, j = torch.triu_indices(d, d, device=K.device)
-    a, b = torch.triu_indices(n, n, device=K.device)
-    W = Mk[i][:, a] * Mk[j][:, b] + torch.where(a == b, 0.0, 1.0) * Mk[i][:, b] * Mk[j][:, a]
-    p, q = W.shape[0] + 1, W.shape[1] + 1
-    return torch.cat([torch.cat([W, torch.zeros(p - 1, 1, dtype=K.dtype, device=K.device)], 1),
-                   torch.cat([torch.zeros(1, q - 1, dtype=K.dtype, device=K.device),
-                              torch.ones(1, 1, dtype=K.dtype, device=K.device)], 1)])
+    def moments(self):
+        """Their sufficient statistics, a :class:`Moments` (pool batches with ``+``)."""
+        z = torch.cat([self.x, self.u], dim=1)
+        Phi = _features(z)
+        costs = torch.cat([self.c[:, None], _features(self.x)[:, :-1]], 1)
+        return Moments(Phi.mT @ Phi, Phi.mT @ _features(self.x_next), Phi.mT @ costs, z.mT @ z, z.mT @ self.x_next,
+                       self.x0.mT @ self.x0, self.x.shape[1], self.u.shape[1], self.count, self.rollouts)
 
 
 @dataclass(frozen=True)
 class Moments:
-    """Sufficient statistics of transitions for LSTD-Q, off-policy ``Sigma`` and least-squares identification.
-
-    Sums over transitions of ``phi(z) phi(z)'``, ``phi(z) psi(x')'`` (the
-    next features are ``L(K) psi(x')`` for any target gain ``K``), of
-    ``phi(z)`` times the stage costs (the observed cost and the costs
-    ``x_i x_j``), of ``z z'`` and ``z x''`` (identification), and of
-    ``x0 x0'`` over the initial states. Adding a batch (``a + b``) is
-    recursive, pooled LSTD-Q: every transition collected so far stays valid
-    for evaluating any gain (off-policy), in O(1) memory.
-    """
+    """Sums of ``phi(z) phi(z)'``, ``phi(z) psi(x')'``, ``phi(z) [c, x_i x_j]``, ``z z'``, ``z x''`` over
+    transitions and of ``x0 x0'``: all that LSTD-Q and least squares read. ``a + b`` pools (off-policy)."""
 
     FF: torch.Tensor
     FN: torch.Tensor
@@ -239,20 +63,8 @@ class Moments:
     count: int
     rollouts: int
 
-    @staticmethod
-    def of(transitions):
-        """The moments of a :class:`Transitions` batch."""
-        if isinstance(transitions, Moments):
-            return transitions
-        x, u, xn = transitions.x, transitions.u, transitions.x_next
-        n, m = x.shape[1], u.shape[1]
-        z = torch.cat([x, u], dim=1)
-        Phi = _features(z)
-        Psi = _features(xn)
-        costs = torch.cat([transitions.c[:, None], _covariance_costs(x)[0]], 1)
-        x0 = transitions.x0
-        return Moments(Phi.mT @ Phi, Phi.mT @ Psi, Phi.mT @ costs, z.mT @ z, z.mT @ xn, x0.mT @ x0,
-                       n, m, transitions.count, transitions.rollouts)
+    def moments(self):
+        return self
 
     def __add__(self, other):
         if (self.n, self.m) != (other.n, other.m):
@@ -261,144 +73,375 @@ class Moments:
         return Moments(*(getattr(self, k) + getattr(other, k) for k in f), self.n, self.m,
                        self.count + other.count, self.rollouts + other.rollouts)
 
-    @property
-    def Sigma0(self):
-        """Mean of ``x0 x0'`` over the observed initial states."""
-        return self.S0 / self.rollouts
+    Sigma0 = property(lambda self: self.S0 / self.rollouts, doc="Mean of ``x0 x0'`` over the initial states.")
 
 
-def _lstd(data, K, gamma, which=slice(0, 1)):
-    """LSTD-Q coefficients (one column per stage cost in ``which``) at the target gain ``K``."""
-    mo = Moments.of(data)
+@dataclass(frozen=True)
+class QFunction:
+    """An estimated ``Q_K(z) = z' Theta z + q0`` of the gain ``K``; ``Sigma0`` is the observed mean of ``x0 x0'``."""
+
+    Theta: torch.Tensor
+    q0: torch.Tensor
+    K: torch.Tensor
+    Sigma0: torch.Tensor
+    rollouts: int
+    transitions: int
+
+    n = property(lambda self: self.K.shape[-1])
+    G = property(lambda self: self.Theta[self.n:, self.n:], doc="``Theta_uu``, estimates ``G = R + gamma B'PB``.")
+    E = property(lambda self: self.G @ self.K - self.Theta[self.n:, :self.n],
+                 doc="``Theta_uu K - Theta_ux``, estimates ``E = R K - gamma B'P Acl`` (Eq 16).")
+    P = property(lambda self: _value(self.Theta, self.K), doc="``[I; -K]' Theta [I; -K]``, estimates ``P`` (Eq 8).")
+    cost = property(lambda self: float(torch.trace(self.P @ self.Sigma0) + self.q0),
+                    doc="``tr(P Sigma0) + q0``, estimates ``J(K)`` (a float).")
+
+
+def _value(Theta, K):
+    M = torch.cat([torch.eye(K.shape[-1], dtype=K.dtype, device=K.device), -K])
+    return M.mT @ Theta @ M
+
+
+def _moments(data, K=None):
+    """The moments of ``data``, and ``K`` as a tensor of their dtype and device."""
+    if not isinstance(data, (Transitions, Moments)):
+        raise LQRInputError(f"transitions must be a Transitions or Moments, got {type(data).__name__}")
+    mo = data.moments()
+    return mo, (None if K is None else torch.as_tensor(K, dtype=mo.FF.dtype, device=mo.FF.device))
+
+
+def _features(z):
+    i, j = torch.triu_indices(z.shape[-1], z.shape[-1], device=z.device)
+    return torch.cat([z[:, i] * z[:, j], torch.ones_like(z[:, :1])], dim=1)
+
+
+def _theta_matrix(coef, d):
+    i, j = torch.triu_indices(d, d, device=coef.device)
+    half = torch.where(i == j, coef[:-1], coef[:-1] / 2)
+    return torch.zeros(d, d, dtype=coef.dtype, device=coef.device).index_put((i, j), half).index_put((j, i), half)
+
+
+def _lift(K):
+    """``L(K)`` with ``phi((x, -K x)) = L(K) psi(x)``, ``psi(x) = ((x_a x_b)_{a<=b}, 1)`` (quadratic in K)."""
+    m, n = K.shape
+    kw = {"dtype": K.dtype, "device": K.device}
+    Mk = torch.cat([torch.eye(n, **kw), -K])  # z = Mk x
+    i, j = torch.triu_indices(n + m, n + m, device=K.device)
+    a, b = torch.triu_indices(n, n, device=K.device)
+    W = Mk[i][:, a] * Mk[j][:, b] + torch.where(a == b, 0.0, 1.0) * Mk[i][:, b] * Mk[j][:, a]
+    return torch.block_diag(W, torch.ones(1, 1, **kw))
+
+
+def _lstd(mo, K, gamma, which=slice(0, 1)):
+    """LSTD-Q coefficients (one column per stage cost in ``which``) of the target gain ``K``, and ``n + m``."""
     n, m = mo.n, mo.m
     if K.shape != (m, n):
         raise LQRInputError(f"K must have shape ({m}, {n}), got {tuple(K.shape)}")
-    d = n + m
-    p = d * (d + 1) // 2 + 1
+    p = (n + m) * (n + m + 1) // 2 + 1
     if mo.count < p:
         raise LQRInputError(f"transitions must number at least {p} (the unknowns of Theta), got {mo.count}")
     scale = (torch.diagonal(mo.FF) / mo.count).sqrt().clamp(min=torch.finfo(mo.FF.dtype).tiny)
     Mat = (mo.FF - gamma * mo.FN @ _lift(K).mT) / scale[:, None] / scale[None, :]
-    b = mo.Fc[:, which] / scale[:, None]
-    try:
-        coef = torch.linalg.solve(Mat, b) / scale[:, None]
-    except RuntimeError as exc:  # torch.linalg.LinAlgError
-        raise LQRInputError("LSTD-Q system is singular: the inputs are not excited (explore > 0?)") from exc
-    if not bool(torch.isfinite(coef.detach()).all()):
+    coef, info = torch.linalg.solve_ex(Mat, mo.Fc[:, which] / scale[:, None])
+    if int(info) != 0 or not bool(torch.isfinite(coef.detach()).all()):
         raise LQRInputError("LSTD-Q system is singular: the inputs are not excited (explore > 0?)")
-    return coef, d, mo
+    return coef / scale[:, None], n + m
 
 
-def lstdq(transitions, K, gamma):
-    """LSTD-Q estimate of the Q-function of ``K`` from transitions (any behaviour).
+def collect_transitions(system, K, n_rollouts, horizon, generator, explore):
+    """Run exploring rollouts ``u = -K x + explore * eta`` and return their transitions.
 
-    Differentiable in ``K`` (the data are fixed; the next actions are ``-K x'``).
+    Parameters
+    ----------
+    system : environment or LQR
+        See :func:`rollout`.
+    K : array_like
+        The behaviour gain.
+    n_rollouts, horizon, generator : int, int, torch.Generator or int
+        Positive counts; the source of randomness.
+    explore : float
+        Exploration standard deviation, positive (LSTD-Q and identification need excited inputs).
+
+    Returns
+    -------
+    Transitions
+        ``x, u, c, x_next`` (one row each), ``x0``, ``rollouts``, ``count``; ``.moments()`` their sums.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> tr = sampling.collect_transitions(systems.double_integrator(), [[0.1, 0.5]], 4, 10, 0, explore=1.0)
+    >>> tr.count, tr.rollouts
+    (40, 4)
+    """
+    env, K = _env_gain(system, K)
+    n_rollouts = check_positive_int(n_rollouts, "n_rollouts")
+    horizon = check_positive_int(horizon, "horizon")
+    explore = check_positive_float(explore, "explore")
+    r = _run_policy(env, K, n_rollouts, horizon, _as_generator(generator, env.device), explore, record=True)
+    n, m = env.n, env.m
+    return Transitions(r.states[:-1].reshape(-1, n), r.inputs.reshape(-1, m), r.costs.reshape(-1),
+                       r.states[1:].reshape(-1, n), r.states[0], n_rollouts)
+
+
+def q_function(transitions, K, gamma):
+    """LSTD-Q estimate of the Q-function of ``K`` from transitions of any exploring behaviour (off-policy).
+
+    ``[sum_t phi(z_t) (phi(z_t) - gamma phi(z'_t))'] theta = sum_t phi(z_t) c_t`` with
+    ``z'_t = (x_{t+1}, -K x_{t+1})``; ``Theta = [[Q + gamma A'PA, gamma A'PB],
+    [gamma B'PA, R + gamma B'PB]]``, ``q0 = gamma/(1-gamma) tr(P Sigma_w)`` (``P``
+    of Eq 8). Differentiable in ``K`` (the data are fixed).
 
     Parameters
     ----------
     transitions : Transitions or Moments
-        The data, or their pooled sufficient statistics.
-    K : torch.Tensor, shape (m, n)
-        Target gain.
-    gamma : float
-        Discount factor.
+        The data, or their pooled sums.
+    K, gamma : torch.Tensor (m, n), float
+        The target gain and the discount factor of the task.
 
     Returns
     -------
     QFunction
+        ``Theta``, ``q0`` and the estimates ``G``, ``E``, ``P``, ``cost`` (``J(K)``).
 
     Raises
     ------
     LQRInputError
-        If there are fewer transitions than the ``(n+m)(n+m+1)/2 + 1``
-        unknowns, or the least-squares system is singular (inputs not
-        excited).
+        With fewer transitions than the ``(n+m)(n+m+1)/2 + 1`` unknowns, or unexcited inputs.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import LQR, sampling, systems
+    >>> di, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
+    >>> clean = LQR(di.A, di.B, di.Q, di.R, di.Sigma0, 0 * di.Sigma_w, di.gamma)  # exact without noise
+    >>> q = sampling.q_function(sampling.collect_transitions(clean, K, 4, 10, 0, explore=1.0), K, clean.gamma)
+    >>> torch.allclose(q.E, clean.at(K).E, rtol=1e-8)
+    True
     """
-    coef, d, mo = _lstd(transitions, K, gamma)
-    return QFunction(_theta_matrix(coef[:, 0], d), coef[-1, 0], K, mo.rollouts, mo.count)
+    mo, K = _moments(transitions, K)
+    coef, d = _lstd(mo, K, gamma)
+    return QFunction(_theta_matrix(coef[:, 0], d), coef[-1, 0], K, mo.Sigma0, mo.rollouts, mo.count)
 
 
-def _covariance_costs(x):
-    n = x.shape[1]
-    i, j = torch.triu_indices(n, n, device=x.device)
-    return x[:, i] * x[:, j], (i, j)
+def state_covariance(transitions, K, gamma):
+    """Off-policy estimate of ``Sigma_K`` (Eq 18): ``Sigma_hat[i, j] = tr(P_ij Sigma0_hat) + q0_ij``.
 
-
-def lstd_sigma(transitions, K, gamma):
-    """Off-policy estimate of ``Sigma_K`` (Eq 18) from transitions and their initial states.
-
-    ``Sigma_K[i, j]`` is the discounted cost of the stage cost ``x_i x_j``
-    under ``K``; LSTD-Q evaluates it (same matrix as :func:`lstdq`, other
-    right-hand sides) and ``Sigma_hat[i, j] = tr(P_ij Sigma0_hat) + q0_ij``
-    with ``Sigma0_hat`` the mean of ``x0 x0'`` over the observed initial states.
+    ``Sigma_K[i, j]`` is the discounted cost of the stage cost ``x_i x_j``; LSTD
+    with these right-hand sides gives ``P_ij``, ``q0_ij``; ``Sigma0_hat`` is the
+    mean of ``x0 x0'`` over the observed initial states.
 
     Parameters
     ----------
     transitions : Transitions or Moments
-    K : torch.Tensor, shape (m, n)
-    gamma : float
+        The data, or their pooled sums.
+    K, gamma : torch.Tensor (m, n), float
+        The target gain and the discount factor of the task.
 
     Returns
     -------
     torch.Tensor, shape (n, n)
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import sampling, systems
+    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
+    >>> S = sampling.state_covariance(sampling.collect_transitions(lqr, K, 2000, 60, 0, 1.0), K, lqr.gamma)
+    >>> bool(torch.linalg.norm(S - lqr.at(K).Sigma) < 0.1 * torch.linalg.norm(lqr.at(K).Sigma))
+    True
     """
-    mo = Moments.of(transitions)
+    mo, K = _moments(transitions, K)
     n = mo.n
     k = n * (n + 1) // 2
-    coef, d, _ = _lstd(mo, K, gamma, slice(1, 1 + k))
-    S0 = mo.Sigma0
-    vals = torch.stack([torch.trace(_value(_theta_matrix(coef[:, c], d), K) @ S0) + coef[-1, c] for c in range(k)])
+    coef, d = _lstd(mo, K, gamma, slice(1, 1 + k))
+    vals = torch.stack([torch.trace(_value(_theta_matrix(coef[:, c], d), K) @ mo.Sigma0) + coef[-1, c]
+                        for c in range(k)])
     i, j = torch.triu_indices(n, n, device=vals.device)
     S = torch.zeros(n, n, dtype=vals.dtype, device=vals.device).index_put((i, j), vals)
     return S + S.mT - torch.diag(torch.diagonal(S))
 
 
-def estimated_cost(transitions, K, gamma):
-    """Off-policy estimate of ``J(K) = E[x0'P x0] + q0`` from transitions (LSTD-Q and the observed ``x0``)."""
-    q = lstdq(transitions, K, gamma)
-    return float(torch.trace(q.P @ Moments.of(transitions).Sigma0) + q.q0)
-
-
-def q_function(system, K, n_rollouts, horizon, generator, explore):
-    """Collect exploring rollouts at ``K`` and return the LSTD-Q estimate of ``Q_K`` (see :func:`lstdq`)."""
-    env, K = env_gain(system, K)
-    tr = collect_transitions(env, K, n_rollouts, horizon, generator, explore)
-    return lstdq(tr, K, env.gamma)
-
-
 def natural_direction(q):
-    """Sampled natural-gradient descent direction ``-2 E`` (m x n), to be added: ``K + a D``."""
+    """Sampled natural-gradient descent direction ``-2 E_hat`` (m x n), to be added: ``K + a D``.
+
+    Parameters
+    ----------
+    q : QFunction
+        From :func:`q_function`.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> q = sampling.q_function(sampling.collect_transitions(lqr, [[0.1, 0.5]], 20, 60, 0, 1.0), [[0.1, 0.5]], 0.9)
+    >>> bool((sampling.natural_direction(q) == -2 * q.E).all())
+    True
+    """
     return -2 * q.E
 
 
 def gauss_newton_direction(q):
-    """Sampled Gauss-Newton descent direction ``-G^{-1} E`` (m x n): ``-H^{-1} grad`` with Eq 19's ``H``.
+    """Sampled Gauss-Newton direction ``-G_hat^{-1} E_hat`` (m x n), ``-H^{-1} grad`` with Eq 19's ``H``.
 
     ``K - G^{-1} E = Theta_uu^{-1} Theta_ux`` is Hewer's policy-iteration step,
-    Bradtke, Ydstie and Barto's (1994) Q-learning policy improvement.
+    the policy improvement of Bradtke, Ydstie and Barto (1994).
+
+    Parameters
+    ----------
+    q : QFunction
+        From :func:`q_function`.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> q = sampling.q_function(sampling.collect_transitions(lqr, [[0.1, 0.5]], 20, 60, 0, 1.0), [[0.1, 0.5]], 0.9)
+    >>> torch.allclose(q.G @ sampling.gauss_newton_direction(q), -q.E)
+    True
     """
     return -torch.linalg.solve(q.G, q.E)
 
 
-def estimate_sigma(system, K, n_rollouts, horizon, generator):
-    """Estimate the discounted state covariance Sigma_K of Eq 18 from on-policy rollouts.
+def sampled_hessian(transitions, K, gamma):
+    """Sampled exact Hessian ``J1 + J1' - 2 Sigma_hat kron G_hat`` (Eqs 21-23) at ``K``, from transitions.
 
-    ``Sigma = sum_t gamma^t E[x_t x_t']`` (the sum solves Eq 18 with
-    ``Sigma_eff = Sigma0 + gamma/(1-gamma) Sigma_w``); the estimate is the
-    sample mean of ``sum_{t<tau} gamma^t x_t x_t'``, biased low by
-    ``gamma^tau`` times a bounded matrix (the covariance from ``t = tau`` on).
-    :func:`lstd_sigma` estimates it off-policy instead.
+    ``J_1 = d vec(2 E_{K'} Sigma_K) / d vec K'`` (Eq 16 differentiated in the
+    first factor only) is ``2 (Sigma kron G) - 2 gamma L``, ``L = (Sigma A_K'
+    kron B') d vec P / d theta``, so the Hessian ``2 (Sigma kron G) - 2 gamma
+    (L + L')`` is ``J_1 + J_1' - 2 (Sigma kron G)``: no derivative of ``Sigma``.
+    ``E_hat(K')`` (LSTD-Q, smooth in ``K'``) is differentiated by autograd;
+    ``Sigma_hat`` is :func:`state_covariance`; all converge at ``O(M^{-1/2})``
+    in the number ``M`` of transitions. The Hessian is mn x mn in vec order.
+
+    Parameters
+    ----------
+    transitions : Transitions or Moments
+        Transitions of any exploring behaviour, or their pooled sums.
+    K, gamma : torch.Tensor (m, n), float
+        The gain and the discount factor of the task.
 
     Returns
     -------
     Estimate
-        ``value``: the n x n estimate.
+        ``value``: the symmetric Hessian; ``extra``: ``grad`` (``2 E_hat Sigma_hat``, m x n), ``E``, ``G``, ``Sigma``.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import sampling, systems
+    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
+    >>> H = sampling.sampled_hessian(sampling.collect_transitions(lqr, K, 4000, 60, 0, 1.0), K, lqr.gamma)
+    >>> bool(torch.linalg.norm(H.value - lqr.hessian(K)) < 0.2 * torch.linalg.norm(lqr.hessian(K)))
+    True
     """
-    env, K = env_gain(system, K)
-    n_rollouts = check_count(n_rollouts, "n_rollouts")
-    horizon = check_horizon(horizon)
-    gen = as_generator(generator, env.device)
-    X = run_policy(env, K, n_rollouts, horizon, gen, record=True).states[:-1]
-    disc = env.gamma ** torch.arange(horizon, dtype=env.dtype, device=env.device)
-    S = torch.einsum("t,tni,tnj->ij", disc, X, X) / n_rollouts
-    return Estimate((S + S.mT) / 2, n_rollouts, n_rollouts * horizon)
+    mo, K = _moments(transitions, K)
+    m, n = K.shape
+    K = K.detach()
+    q, Sig = q_function(mo, K, gamma), state_covariance(mo, K, gamma)
+    J1 = torch.autograd.functional.jacobian(lambda th: vec(2 * q_function(mo, unvec(th, m, n), gamma).E @ Sig), vec(K))
+    H = J1 + J1.mT - 2 * torch.kron(Sig, q.G)
+    return Estimate((H + H.mT) / 2, mo.rollouts, mo.count, {"grad": 2 * q.E @ Sig, "E": q.E, "G": q.G, "Sigma": Sig})
+
+
+def newton_direction(transitions, K, gamma):
+    """Sampled exact-Newton descent direction ``D = -H_hat^{-1} grad_hat`` (m x n), to be added: ``K + a D``.
+
+    If the sampled Hessian is not positive definite, ``D`` is the Gauss-Newton
+    direction ``-G_hat^{-1} E_hat`` and ``extra["fallback"]`` is True.
+
+    Parameters
+    ----------
+    transitions : Transitions or Moments
+        Transitions of any exploring behaviour, or their pooled sums.
+    K, gamma : torch.Tensor (m, n), float
+        The gain and the discount factor of the task.
+
+    Returns
+    -------
+    Estimate
+        ``value``: ``D``; ``extra``: those of :func:`sampled_hessian`, ``hessian`` and ``fallback``.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import sampling, systems
+    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
+    >>> D = sampling.newton_direction(sampling.collect_transitions(lqr, K, 400, 60, 0, 1.0), K, lqr.gamma)
+    >>> bool(lqr.cost(K + D.value) < lqr.cost(K)), tuple(D.value.shape)
+    (True, (1, 2))
+    """
+    est = sampled_hessian(transitions, K, gamma)
+    H, ex = est.value, est.extra
+    m, n = ex["E"].shape
+    L, info = torch.linalg.cholesky_ex(H)
+    fallback = int(info) != 0
+    if fallback:
+        D = -torch.linalg.solve(ex["G"], ex["E"])
+    else:
+        D = -unvec(torch.cholesky_solve(vec(ex["grad"])[:, None], L)[:, 0], m, n)
+    return Estimate(D, est.rollouts, est.transitions, extra=dict(ex, hessian=H, fallback=fallback))
+
+
+def identify(transitions):
+    """Least-squares ``(A_hat, B_hat) = argmin sum_t |x_{t+1} - A x_t - B u_t|^2`` (the scaled normal equations).
+
+    Parameters
+    ----------
+    transitions : Transitions or Moments
+        Transitions with excited inputs, or their pooled sums.
+
+    Returns
+    -------
+    A_hat, B_hat : torch.Tensor, shapes (n, n), (n, m)
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> A, B = sampling.identify(sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, explore=1.0))
+    >>> torch.allclose(A, lqr.A, atol=0.01) and torch.allclose(B, lqr.B, atol=0.01)
+    True
+    """
+    mo, _ = _moments(transitions)
+    if mo.count < mo.n + mo.m:
+        raise LQRInputError(f"transitions must number at least n + m = {mo.n + mo.m}, got {mo.count}")
+    s = torch.diagonal(mo.ZZ).sqrt().clamp(min=torch.finfo(mo.ZZ.dtype).tiny)
+    Theta = torch.linalg.solve(mo.ZZ / s[:, None] / s[None, :], mo.ZX / s[:, None]) / s[:, None]  # x' ~ z Theta
+    return Theta[:mo.n].mT, Theta[mo.n:].mT
+
+
+def nominal_gain(transitions, Q, R, gamma):
+    """The Riccati gain of the identified model with the known cost: certainty equivalence (Recht 2019).
+
+    Parameters
+    ----------
+    transitions : Transitions or Moments
+        Excited transitions (open-loop white-noise inputs, or exploring rollouts).
+    Q, R, gamma : torch.Tensor, torch.Tensor, float
+        The cost weights, known to the designer, and the discount factor.
+
+    Returns
+    -------
+    Estimate
+        ``value``: the gain (m x n); ``extra``: ``A`` and ``B``, the identified model.
+
+    Raises
+    ------
+    NoStabilizingGainError
+        If the identified model has no gamma-stabilizing gain.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, explore=1.0)
+    >>> lqr.is_stabilizing(sampling.nominal_gain(tr, lqr.Q, lqr.R, lqr.gamma).value)
+    True
+    """
+    A_hat, B_hat = identify(transitions)
+    eye = torch.eye(A_hat.shape[0], dtype=A_hat.dtype, device=A_hat.device)
+    # Sigma0 and Sigma_w do not change the optimal gain; identity and zero stand in for them
+    K = LQR(A_hat, B_hat, Q, R, eye, 0 * eye, gamma).optimal_gain()
+    return Estimate(K, transitions.rollouts, transitions.count, extra={"A": A_hat, "B": B_hat})

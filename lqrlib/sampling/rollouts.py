@@ -1,63 +1,223 @@
-"""Batched rollouts of a policy ``u = -K x`` (+ exploration) on an environment.
+"""The environment interface (all a learner sees of a system), batched rollouts, truncation bias, zeroth order.
 
-Rollouts see the system only through :mod:`~lqrlib.sampling.environment`
-(``reset`` / ``step``). On a simulated LQR all trajectories of a batch advance together: one tensor operation per time
-step over the whole batch,
-
-.. math::
-
-    x_{t+1} = A x_t + B u_t + w_t, \\qquad u_t = -K x_t + \\sigma_u \\eta_t,
-
-with ``x_0 ~ Sigma0^{1/2} z``, ``w_t ~ Sigma_w^{1/2} z`` (``z`` standard
-Gaussian, or a multivariate Student-t scaled to the same covariance) and
-optional exploration ``eta_t ~ N(0, I)`` on the input. A rollout of horizon
-``tau`` returns the truncated discounted return
-``J_tau = sum_{t<tau} gamma^t (x_t'Q x_t + u_t'R u_t)``.
-
-Truncation bias (no exploration): since the cost-to-go from ``x_tau`` is
-``x_tau'P x_tau + gamma/(1-gamma) tr(P Sigma_w)``,
-
-.. math::
-
-    J(K) - \\mathbb{E} J_\\tau(K) = \\gamma^\\tau \\Big(\\operatorname{tr}(P \\Sigma_\\tau)
-        + \\tfrac{\\gamma}{1-\\gamma} \\operatorname{tr}(P \\Sigma_w)\\Big),
-    \\qquad \\Sigma_\\tau = \\mathbb{E}\\, x_\\tau x_\\tau^\\top,
-
-``gamma^tau`` times a number computed by :func:`truncation_bias` in
-``O(tau n^3)`` (``Sigma_{t+1} = Acl Sigma_t Acl' + Sigma_w``, ``Sigma_0 = Sigma0``).
+A rollout of horizon ``tau`` returns ``J_tau = sum_{t<tau} gamma^t (x_t'Q x_t + u_t'R u_t)``;
+all trajectories of a batch advance together, one tensor operation per step.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from numbers import Integral
 
 import torch
 
-from .._validation import check_positive_float
-from ..errors import LQRInputError, NotStabilizingError
-from ._common import check_count, check_gain, check_horizon, env_gain
-from .environment import as_generator
+from .._validation import check_gamma, check_positive_float, check_positive_int
+from ..errors import LQRInputError, NotStabilizingError, not_stabilizing_message
+from ..linalg import unvec
+from ..lqr import LQR
 
-__all__ = ["Rollouts", "rollout", "run_policy", "truncated_cost", "truncation_bias"]
+__all__ = ["Estimate", "LQRSimulator", "Noise", "rollout", "truncation_bias", "zeroth_order_gradient"]
+
+_LAWS = ("gaussian", "student-t")
+
+
+@dataclass(frozen=True)
+class Noise:
+    """The law of the initial state and of the process noise, scaled to the system's covariances.
+
+    Attributes
+    ----------
+    law : {"gaussian", "student-t"}
+        Standard normal, or multivariate Student-t ``z / sqrt(chi2_dof / dof)``
+        scaled by ``sqrt((dof - 2) / dof)`` to identity covariance (heavy tails,
+        the same second moments).
+    dof : int
+        Degrees of freedom of the Student-t law, at least 3.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> sampling.LQRSimulator(systems.double_integrator(), noise=sampling.Noise("student-t", dof=4))
+    LQRSimulator(n=2, m=1, gamma=0.9, noise=Noise(law='student-t', dof=4))
+    """
+
+    law: str = "gaussian"
+    dof: int = 5
+
+    def __post_init__(self):
+        if self.law not in _LAWS:
+            raise LQRInputError(f"noise must be one of {_LAWS}, got {self.law!r}")
+        if self.law == "student-t":
+            check_positive_int(self.dof, "dof", minimum=3)
+
+    def draw(self, shape, generator, dtype, device):
+        """Standardized draws of ``shape`` (the last axis is the vector): identity covariance."""
+        z = torch.randn(shape, generator=generator, dtype=dtype, device=device)
+        if self.law == "gaussian":
+            return z
+        g = torch.randn(tuple(shape[:-1]) + (self.dof,), generator=generator, dtype=dtype, device=device)
+        return z * torch.sqrt((self.dof - 2) / (g * g).sum(-1, keepdim=True))
+
+
+def _factor(S):
+    """``S^{1/2}`` of PSD ``S``, exact (the square roots) when ``S`` is diagonal."""
+    if bool((S == torch.diag(torch.diagonal(S))).all()):
+        return torch.diag(torch.diagonal(S).clamp(min=0).sqrt())
+    lam, U = torch.linalg.eigh(S)
+    return (U * lam.clamp(min=0).sqrt()) @ U.mT
+
+
+class LQRSimulator:
+    """A simulated ``x' = A x + B u + w`` seen only through the environment interface, which is all a learner sees.
+
+    An environment has ``n``, ``m``, ``gamma``, ``dtype``, ``device``,
+    ``reset(batch, generator)`` (initial states, ``(batch, n)``) and ``step(u)``
+    (``(x_next, c)``: next states and the stage costs ``x'Qx + u'Ru`` of the step),
+    no ``A``, ``B``, weights or covariances. Here ``x0 ~ Sigma0^{1/2} z`` and
+    ``w ~ Sigma_w^{1/2} z``. ``gamma`` is the LQR's, in (0, 1), as everywhere
+    in lqrlib (an undiscounted score is the sum of recorded stage costs).
+    ``reset(batch, generator, replicas=k)`` is simulator-only (*common random
+    numbers*): ``k`` blocks of ``batch`` trajectories with the same draws.
+
+    Parameters
+    ----------
+    lqr : LQR
+        The system, kept private.
+    noise : Noise or str
+        Law of the standardized draws ``z``.
+    x0 : array_like, optional
+        A fixed initial state for every trajectory (Recht's setting) instead of draws from ``Sigma0``.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import sampling, systems
+    >>> env = sampling.LQRSimulator(systems.double_integrator())
+    >>> x = env.reset(3, torch.Generator().manual_seed(0))
+    >>> x_next, c = env.step(torch.zeros(3, 1, dtype=torch.float64))
+    >>> tuple(x_next.shape), tuple(c.shape), env.gamma
+    ((3, 2), (3,), 0.9)
+    """
+
+    def __init__(self, lqr, noise="gaussian", x0=None):
+        if not isinstance(lqr, LQR):
+            raise LQRInputError(f"lqr must be an LQR, got {type(lqr).__name__}")
+        self.__A, self.__B, self.__Q, self.__R = lqr.A, lqr.B, lqr.Q, lqr.R
+        self.__L0, self.__Lw = _factor(lqr.Sigma0), _factor(lqr.Sigma_w)
+        self.__x0 = None if x0 is None else torch.as_tensor(x0, dtype=lqr.dtype, device=lqr.device).reshape(-1)
+        if not isinstance(noise, (Noise, str)):
+            raise LQRInputError(f"noise must be a Noise or one of {_LAWS}, got {noise!r}")
+        self.__noise = Noise(noise) if isinstance(noise, str) else noise
+        self.n, self.m, self.gamma = lqr.n, lqr.m, lqr.gamma
+        self.dtype, self.device = lqr.dtype, lqr.device
+        self.__x = self.__gen = None
+        self.__replicas = self.__batch = 1
+
+    def __repr__(self):
+        return f"LQRSimulator(n={self.n}, m={self.m}, gamma={self.gamma}, noise={self.__noise})"
+
+    def reset(self, batch, generator, replicas=1):
+        batch, replicas = check_positive_int(batch, "batch"), check_positive_int(replicas, "replicas")
+        if not isinstance(generator, torch.Generator):
+            raise LQRInputError(f"generator must be a torch.Generator, got {generator!r}")
+        self.__gen, self.__replicas, self.__batch = generator, replicas, batch
+        if self.__x0 is None:
+            x = self.__noise.draw((batch, self.n), generator, self.dtype, self.device) @ self.__L0
+        else:
+            x = self.__x0.expand(batch, -1).clone()
+        self.__x = x.repeat(replicas, 1) if replicas > 1 else x
+        return self.__x
+
+    def step(self, u):
+        if self.__x is None:
+            raise LQRInputError("step called before reset")
+        x = self.__x
+        if u.shape != (x.shape[0], self.m):
+            raise LQRInputError(f"u must have shape ({x.shape[0]}, {self.m}), got {tuple(u.shape)}")
+        c = ((x @ self.__Q) * x).sum(-1) + ((u @ self.__R) * u).sum(-1)
+        w = self.__noise.draw((self.__batch, self.n), self.__gen, self.dtype, self.device) @ self.__Lw
+        if self.__replicas > 1:
+            w = w.repeat(self.__replicas, 1)
+        self.__x = torch.addmm(w, x, self.__A.mT) + u @ self.__B.mT
+        return self.__x, c
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """An estimate with the samples it used.
+
+    Attributes
+    ----------
+    value : torch.Tensor
+        The estimate.
+    rollouts, transitions : int
+        Trajectories and state transitions ``x_t -> x_{t+1}`` simulated.
+    extra : dict
+        Named by-products (e.g. ``E``, ``G``, ``Sigma`` of a sampled Hessian).
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> sampling.rollout(systems.scalar(), [[0.5]], 4, 10, 0).transitions  # each estimator counts its samples
+    40
+    """
+
+    value: torch.Tensor
+    rollouts: int
+    transitions: int
+    extra: dict = field(default_factory=dict)
+
+
+def _as_generator(generator, device):
+    """``generator`` itself, or a new one on ``device`` seeded with the int ``generator``."""
+    if isinstance(generator, torch.Generator):
+        if torch.device(generator.device).type != torch.device(device).type:
+            raise LQRInputError(f"generator lives on {generator.device}, expected the system's device {device}")
+        return generator
+    if isinstance(generator, Integral) and not isinstance(generator, bool):
+        return torch.Generator(device=device).manual_seed(int(generator))
+    raise LQRInputError(f"generator must be a torch.Generator or an int seed, got {generator!r}")
+
+
+def _check_gain(lqr, K, name="K"):
+    batched = isinstance(K, torch.Tensor) and K.dim() == 3
+    Ks = torch.stack([lqr.as_gain(k, name) for k in K]) if batched else lqr.as_gain(K, name)[None]
+    for k in Ks:
+        if not lqr.is_stabilizing(k):
+            raise NotStabilizingError(not_stabilizing_message(name, lqr.discounted_radius(k)))
+    return Ks if batched else Ks[0]
+
+
+def _env_gain(system, K, name="K"):
+    """The environment of ``system`` (an LQR is simulated) and ``K`` as (m, n) or (S, m, n).
+
+    With an LQR ``K`` is checked to be gamma-stabilizing; an environment reveals
+    no model, so only shape and finiteness are (a destabilizing gain shows in the data).
+    """
+    if isinstance(system, LQR):
+        return LQRSimulator(system), _check_gain(system, K, name)
+    for attr in ("reset", "step", "n", "m", "gamma"):
+        if not hasattr(system, attr):
+            raise LQRInputError(f"system must be an LQR or an environment (reset, step, n, m, gamma); lacks {attr!r}")
+    check_gamma(system.gamma)  # one convention: a discount in (0, 1), as in LQR
+    env = system
+    try:
+        K = torch.as_tensor(K, dtype=env.dtype, device=env.device)
+    except (TypeError, ValueError, RuntimeError) as exc:
+        raise LQRInputError(f"{name} must be a numeric (m, n) array, got {type(K).__name__}") from exc
+    if K.dim() == 1 and K.numel() == env.m * env.n:
+        K = K.reshape(env.n, env.m).mT  # vec(K) stacks columns
+    if K.shape[-2:] != (env.m, env.n) or K.dim() not in (2, 3):
+        raise LQRInputError(f"{name} must have shape ({env.m}, {env.n}), got {tuple(K.shape)}")
+    if not bool(torch.isfinite(K).all()):
+        raise LQRInputError(f"{name} contains NaN or inf entries; expected finite values")
+    return env, K
 
 
 @dataclass(frozen=True)
 class Rollouts:
-    """A batch of trajectories.
-
-    Attributes
-    ----------
-    returns : torch.Tensor, shape (N,)
-        Truncated discounted returns ``J_tau`` of each rollout.
-    states : torch.Tensor or None, shape (T+1, N, n)
-        States, when recorded.
-    inputs : torch.Tensor or None, shape (T, N, m)
-        Inputs, when recorded.
-    costs : torch.Tensor or None, shape (T, N)
-        Stage costs ``x'Qx + u'Ru`` (undiscounted), when recorded.
-    horizon : int
-        ``tau``.
-    """
+    """A batch of ``N`` trajectories: ``returns`` (N,), and when recorded ``states`` (T+1, N, n),
+    ``inputs`` (T, N, m) and undiscounted stage ``costs`` (T, N); ``horizon`` is ``tau``."""
 
     returns: torch.Tensor
     states: torch.Tensor | None
@@ -66,138 +226,183 @@ class Rollouts:
     horizon: int
 
     @property
-    def n_rollouts(self):
-        """Number of trajectories ``N``."""
-        return int(self.returns.shape[0])
-
-    @property
     def transitions(self):
         """Number of simulated state transitions, ``N tau``."""
-        return self.n_rollouts * self.horizon
+        return int(self.returns.shape[0]) * self.horizon
 
 
-def run_policy(env, gains, n_rollouts, horizon, generator, explore=0.0, record=False, replicas=1):
-    """Core batched rollout on an environment (no validation; see :func:`rollout`).
-
-    Parameters
-    ----------
-    env : environment
-        Anything with ``reset`` / ``step`` (see :mod:`lqrlib.sampling.environment`).
-    gains : torch.Tensor, shape (m, n) or (replicas * N, m, n)
-        One gain for all, or one gain per rollout.
-    replicas : int
-        Simulator-only common random numbers: ``replicas`` blocks of
-        ``N = n_rollouts`` trajectories with the same initial states, noises
-        and exploration (``env.reset(N, generator, replicas)``).
-
-    Returns
-    -------
-    Rollouts
-        Raises :class:`~lqrlib.NotStabilizingError` if a return is not finite.
-    """
-    N = n_rollouts
-    per_rollout = gains.dim() == 3
+def _run_policy(env, gains, n_rollouts, horizon, generator, explore=0.0, record=False, replicas=1):
+    """The batched rollout (no validation). ``gains``: one (m, n) gain, or one per rollout
+    ``(replicas * n_rollouts, m, n)``; ``replicas > 1`` replays the same initial states, noises
+    and exploration in ``replicas`` blocks (common random numbers, simulator only)."""
+    N, per_rollout = n_rollouts, gains.dim() == 3
     x = env.reset(N, generator, replicas) if replicas > 1 else env.reset(N, generator)
-    KT = None if per_rollout else gains.mT
     ret = torch.zeros(x.shape[0], dtype=env.dtype, device=env.device)
-    states, inputs, costs = ([x] if record else None), ([] if record else None), ([] if record else None)
+    states, inputs, costs = [x], [], []
     disc = 1.0
     for _ in range(horizon):
-        u = -(gains * x.unsqueeze(-2)).sum(-1) if per_rollout else -(x @ KT)
+        u = -(gains * x.unsqueeze(-2)).sum(-1) if per_rollout else -(x @ gains.mT)
         if explore:
             eta = torch.randn((N, env.m), generator=generator, dtype=env.dtype, device=env.device)
             u = u + explore * (eta.repeat(replicas, 1) if replicas > 1 else eta)
-        x_next, c = env.step(u)
+        x, c = env.step(u)
         ret = ret + disc * c
         disc *= env.gamma
         if record:
-            states.append(x_next)
-            inputs.append(u)
-            costs.append(c)
-        x = x_next
+            states.append(x), inputs.append(u), costs.append(c)
     if not bool(torch.isfinite(ret).all()):
         raise NotStabilizingError("K is not gamma-stabilizing: the rollouts diverged (non-finite returns)")
-    if record:
-        return Rollouts(ret, torch.stack(states), torch.stack(inputs), torch.stack(costs), horizon)
-    return Rollouts(ret, None, None, None, horizon)
+    return Rollouts(ret, *(torch.stack(v) if record else None for v in (states, inputs, costs)), horizon)
 
 
 def rollout(system, K, n_rollouts, horizon, generator, explore=0.0, record=False):
-    """Simulate ``n_rollouts`` trajectories of the closed loop ``u = -K x`` (+ exploration).
+    """Simulate ``n_rollouts`` trajectories of ``u = -K x + explore * eta``.
 
     Parameters
     ----------
     system : environment or LQR
-        An environment (see :mod:`lqrlib.sampling.environment`), or an
-        :class:`~lqrlib.LQR`, simulated with Gaussian noise by
-        :class:`~lqrlib.sampling.LQRSimulator` (for another noise law pass
-        ``LQRSimulator(lqr, noise)``).
-    K : array_like, shape (m, n) or vec(K)
-        The gain (gamma-stabilizing: checked with the model when ``system``
-        is an LQR, from the data otherwise).
-    n_rollouts : int
-        Number of trajectories, positive.
-    horizon : int
-        Number of steps ``tau``, positive.
+        An environment, or an LQR (simulated by :class:`LQRSimulator` with Gaussian noise).
+    K : array_like, shape (m, n) or vec(K), or torch.Tensor (n_rollouts, m, n)
+        One gain, or one gain per rollout; each gamma-stabilizing (checked
+        with the model for an LQR, from the data otherwise).
+    n_rollouts, horizon : int
+        Number of trajectories and of steps ``tau``, positive.
     generator : torch.Generator or int
         Source of randomness (an int seeds a new generator on the system's device).
-    explore : float
-        Standard deviation ``sigma_u`` of Gaussian exploration added to the input (0: none).
-    record : bool
-        Keep states, inputs and stage costs (memory ``O(N tau n)``).
+    explore, record : float, bool
+        Standard deviation of the input exploration (non-negative); keep states, inputs, stage costs.
 
     Returns
     -------
     Rollouts
+        ``returns`` (N,) and, if recorded, ``states``, ``inputs``, ``costs``.
 
     Raises
     ------
     LQRInputError
-        For a non-stabilizing ``K`` (:class:`~lqrlib.NotStabilizingError`),
-        ``n_rollouts`` or ``horizon`` not a positive int, ``explore < 0``.
+        For a bad argument; :class:`~lqrlib.NotStabilizingError` for a non-stabilizing ``K`` or diverged returns.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> r = sampling.rollout(lqr, [[0.1, 0.5]], n_rollouts=8, horizon=20, generator=0)
+    >>> tuple(r.returns.shape), r.transitions
+    ((8,), 160)
     """
-    env, K = env_gain(system, K)
-    if K.dim() != 2:
-        raise LQRInputError(f"K must be one (m, n) gain, got shape {tuple(K.shape)}")
-    n_rollouts = check_count(n_rollouts, "n_rollouts")
-    horizon = check_horizon(horizon)
+    env, K = _env_gain(system, K)
+    n_rollouts = check_positive_int(n_rollouts, "n_rollouts")
+    if K.dim() == 3 and K.shape[0] != n_rollouts:
+        raise LQRInputError(f"K must hold one gain or n_rollouts={n_rollouts} gains, got {K.shape[0]}")
+    horizon = check_positive_int(horizon, "horizon")
     explore = check_positive_float(explore, "explore", allow_zero=True)
-    gen = as_generator(generator, env.device)
-    return run_policy(env, K, n_rollouts, horizon, gen, explore, record)
-
-
-def _covariance_at(lqr, Acl, horizon):
-    S = lqr.Sigma0.clone()
-    for _ in range(horizon):
-        S = Acl @ S @ Acl.mT + lqr.Sigma_w
-    return S
+    return _run_policy(env, K, n_rollouts, horizon, _as_generator(generator, env.device), explore, record)
 
 
 def truncation_bias(lqr, K, horizon):
-    """``J(K) - E J_tau(K) = gamma^tau (tr(P Sigma_tau) + gamma/(1-gamma) tr(P Sigma_w))`` (no exploration).
+    """``J(K) - E J_tau(K) = gamma^tau (tr(P Sigma_tau) + gamma/(1-gamma) tr(P Sigma_w))``, without exploration.
+
+    The cost-to-go from ``x_tau`` is ``x_tau'P x_tau + gamma/(1-gamma) tr(P Sigma_w)``,
+    and ``Sigma_tau = E x_tau x_tau'`` follows ``Sigma_{t+1} = Acl Sigma_t Acl' + Sigma_w``
+    from ``Sigma0`` (``O(tau n^3)``).
 
     Parameters
     ----------
-    lqr : LQR
-    K : array_like
-        A gamma-stabilizing gain.
-    horizon : int
-        ``tau``, positive.
+    lqr, K, horizon : LQR, array_like, int
+        The model, a gamma-stabilizing gain, ``tau`` (positive).
 
     Returns
     -------
     float
-        The exact bias, a non-negative number of the form ``gamma^tau c_tau``.
+        The exact bias, non-negative.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> sampling.truncation_bias(lqr, [[0.1, 0.5]], 200) < 1e-6 < sampling.truncation_bias(lqr, [[0.1, 0.5]], 10)
+    True
     """
-    K = check_gain(lqr, K)
-    horizon = check_horizon(horizon)
+    K = _check_gain(lqr, K)
+    horizon = check_positive_int(horizon, "horizon")
     pt = lqr.at(K)
-    S_T = _covariance_at(lqr, pt.Acl, horizon)
+    S = lqr.Sigma0.clone()
+    for _ in range(horizon):
+        S = pt.Acl @ S @ pt.Acl.mT + lqr.Sigma_w
     g = lqr.gamma
-    c_T = torch.trace(pt.P @ S_T) + g / (1 - g) * torch.trace(pt.P @ lqr.Sigma_w)
-    return float(g**horizon * c_T)
+    return float(g**horizon * (torch.trace(pt.P @ S) + g / (1 - g) * torch.trace(pt.P @ lqr.Sigma_w)))
 
 
-def truncated_cost(lqr, K, horizon):
-    """``E J_tau(K) = J(K) - truncation_bias(K, tau)``: the expected truncated return."""
-    return float(lqr.cost(check_gain(lqr, K))) - truncation_bias(lqr, K, horizon)
+def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, two_point=True,
+                          common_random_numbers=False):
+    """Estimate ``grad J(K)`` (Eq 16, an m x n matrix) from rollouts at randomly perturbed gains ``K +- U``.
+
+    With ``U`` uniform on the sphere of radius ``r`` in ``R^{mn}``, ``grad J_r(K)
+    = (mn / r^2) E[J(K + U) U] = (mn / (2 r^2)) E[(J(K + U) - J(K - U)) U]`` for
+    the ball-smoothed cost ``J_r`` (Flaxman et al. 2005; Fazel et al. 2018; the
+    two-point form, Malik et al. 2019), each ``J`` one truncated rollout;
+    ``|grad J_r - grad J| <= (r^2 / 2) sup_{ball(r)} |D^3 J|``.
+
+    Parameters
+    ----------
+    system : environment or LQR
+        Seen only through returns.
+    K : array_like, shape (m, n), or torch.Tensor (S, m, n)
+        A gamma-stabilizing gain, or ``S`` gains estimated independently in one
+        batched simulation (choose ``radius`` small enough for ``K +- U`` to stabilize).
+    n_directions, radius, horizon : int, float, int
+        Random directions ``U`` per gain, smoothing radius ``r``, rollout length ``tau``; positive.
+    generator : torch.Generator or int
+        Source of randomness.
+    two_point : bool
+        Two-point (``J(K+U) - J(K-U)``, two rollouts per direction) or one-point smoothing.
+    common_random_numbers : bool
+        Simulator only: the rollouts at ``K +- U`` replay the same initial state and
+        noises (``reset`` takes ``replicas``). Default: independent, as on a real system.
+
+    Returns
+    -------
+    Estimate
+        ``value`` of shape ``(m, n)`` (or ``(S, m, n)``); counts for all gains.
+
+    Raises
+    ------
+    LQRInputError
+        Non-stabilizing ``K``, bad counts or radius, common random numbers that cannot be replayed.
+
+    Examples
+    --------
+    >>> from lqrlib import sampling, systems
+    >>> lqr = systems.double_integrator()
+    >>> est = sampling.zeroth_order_gradient(lqr, [[0.1, 0.5]], 200, 0.05, 60, 0, common_random_numbers=True)
+    >>> tuple(est.value.shape), est.rollouts
+    ((1, 2), 400)
+    """
+    env, K = _env_gain(system, K)
+    n_directions = check_positive_int(n_directions, "n_directions")
+    radius = check_positive_float(radius, "radius")
+    horizon = check_positive_int(horizon, "horizon")
+    if common_random_numbers and not two_point:
+        raise LQRInputError("common_random_numbers needs two_point=True")
+    gen = _as_generator(generator, env.device)
+    Ks = K if K.dim() == 3 else K[None]
+    S, m, n = Ks.shape
+    d, N = m * n, S * n_directions
+    U = torch.randn((N, d), generator=gen, dtype=env.dtype, device=env.device)
+    U = radius * U / torch.linalg.vector_norm(U, dim=-1, keepdim=True)
+    Um = unvec(U, m, n).reshape(S, n_directions, m, n)
+    plus = (Ks[:, None] + Um).reshape(-1, m, n)
+    if two_point:
+        gains = torch.cat([plus, (Ks[:, None] - Um).reshape(-1, m, n)])
+        if common_random_numbers:
+            try:
+                r = _run_policy(env, gains, N, horizon, gen, replicas=2)
+            except TypeError as exc:
+                raise LQRInputError("common_random_numbers needs a simulator whose reset takes replicas") from exc
+        else:
+            r = _run_policy(env, gains, 2 * N, horizon, gen)
+        J, scale, rollouts = r.returns[:N] - r.returns[N:], d / (2 * radius**2), 2 * N
+    else:
+        J, scale, rollouts = _run_policy(env, plus, N, horizon, gen).returns, d / radius**2, N
+    g = unvec(scale * (J.reshape(S, n_directions, 1) * U.reshape(S, n_directions, d)).mean(1), m, n)
+    return Estimate(g if K.dim() == 3 else g[0], rollouts, rollouts * horizon)

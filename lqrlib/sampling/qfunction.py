@@ -102,7 +102,6 @@ def _value(Theta, K):
 
 
 def _moments(data, K=None):
-    """The moments of ``data``, and ``K`` as a tensor of their dtype and device."""
     if not isinstance(data, (Transitions, Moments)):
         raise LQRInputError(f"transitions must be a Transitions or Moments, got {type(data).__name__}")
     mo = data.moments()
@@ -336,8 +335,7 @@ def sampled_hessian(transitions, K, gamma):
     True
     """
     mo, K = _moments(transitions, K)
-    m, n = K.shape
-    K = K.detach()
+    m, n, K = *K.shape, K.detach()
     q, Sig = q_function(mo, K, gamma), state_covariance(mo, K, gamma)
     J1 = torch.autograd.functional.jacobian(lambda th: vec(2 * q_function(mo, unvec(th, m, n), gamma).E @ Sig), vec(K))
     H = J1 + J1.mT - 2 * torch.kron(Sig, q.G)
@@ -372,8 +370,7 @@ def newton_direction(transitions, K, gamma):
     (True, (1, 2))
     """
     est = sampled_hessian(transitions, K, gamma)
-    H, ex = est.value, est.extra
-    m, n = ex["E"].shape
+    H, ex, (m, n) = est.value, est.extra, est.extra["E"].shape
     L, info = torch.linalg.cholesky_ex(H)
     fallback = int(info) != 0
     if fallback:

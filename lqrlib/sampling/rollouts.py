@@ -60,11 +60,15 @@ class Noise:
 
 
 def _factor(S):
-    """``S^{1/2}`` of PSD ``S``, exact (the square roots) when ``S`` is diagonal."""
+    """A square root of PSD ``S``: the vector of square roots when diagonal (applied entrywise), else ``S^{1/2}``."""
     if bool((S == torch.diag(torch.diagonal(S))).all()):
-        return torch.diag(torch.diagonal(S).clamp(min=0).sqrt())
+        return torch.diagonal(S).clamp(min=0).sqrt()
     lam, U = torch.linalg.eigh(S)
     return (U * lam.clamp(min=0).sqrt()) @ U.mT
+
+
+def _apply(z, L):
+    return z * L if L.dim() == 1 else z @ L
 
 
 class LQRSimulator:
@@ -122,7 +126,7 @@ class LQRSimulator:
             raise LQRInputError(f"generator must be a torch.Generator, got {generator!r}")
         self.__gen, self.__replicas, self.__batch = generator, replicas, batch
         if self.__x0 is None:
-            x = self.__noise.draw((batch, self.n), generator, self.dtype, self.device) @ self.__L0
+            x = _apply(self.__noise.draw((batch, self.n), generator, self.dtype, self.device), self.__L0)
         else:
             x = self.__x0.expand(batch, -1).clone()
         self.__x = x.repeat(replicas, 1) if replicas > 1 else x
@@ -135,7 +139,7 @@ class LQRSimulator:
         if u.shape != (x.shape[0], self.m):
             raise LQRInputError(f"u must have shape ({x.shape[0]}, {self.m}), got {tuple(u.shape)}")
         c = ((x @ self.__Q) * x).sum(-1) + ((u @ self.__R) * u).sum(-1)
-        w = self.__noise.draw((self.__batch, self.n), self.__gen, self.dtype, self.device) @ self.__Lw
+        w = _apply(self.__noise.draw((self.__batch, self.n), self.__gen, self.dtype, self.device), self.__Lw)
         if self.__replicas > 1:
             w = w.repeat(self.__replicas, 1)
         self.__x = torch.addmm(w, x, self.__A.mT) + u @ self.__B.mT

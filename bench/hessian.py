@@ -44,7 +44,7 @@ from _common import (
     well_posed,
 )
 from harness import proc_status_bytes
-from lqrlib import PolicyPoint, structured, vec
+from lqrlib import PolicyPoint, structured
 from lqrlib.riccati import riccati_gain
 
 # The reconstruction's reported times of one exact Hessian (kronecker), n = 8..48.
@@ -360,7 +360,7 @@ def section4(cfg, results):
     gp = PolicyPoint(lqr, K + h * V, "structured").grad
     gm = PolicyPoint(lqr, K - h * V, "structured").grad
     fd = (gp - gm) / (2 * h)
-    err = rel(vec(hv), fd)
+    err = rel(hv, fd)
     rows = [
         ["setup: fresh point, P, Sigma, E", fmt_t(ts), r1],
         ["hvp given P, Sigma, E", fmt_t(th), r2],

@@ -42,7 +42,7 @@ import torch
 import recht_anchor
 import sample_efficiency
 from _common import median_time
-from lqrlib import sampling, systems
+from lqrlib import sampling, systems, vec
 
 HORIZON = 20
 MAX_ENTRIES = 2**24
@@ -117,8 +117,9 @@ def zeroth_order(rollouts, loop_rollouts, repeats):
     print(f"   per-rollout Python loop:   {t_l:8.3f} s  (EXTRAPOLATED from {loop_rollouts} rollouts)")
     print(f"   ratio loop / batched:      {t_l / t_b:8.1f}")
     print(f"   target < 10 s: {'PASS' if t_b < 10 else 'FAIL'}")
-    g = lqr.grad(K)
-    print(f"   relative error vs lqr.grad: batched {float(torch.linalg.norm(est.value - g) / torch.linalg.norm(g)):.3g}"
+    g = vec(lqr.grad(K))  # compared in vec order, whichever shape the estimate has
+    v = est.value if est.value.dim() == 1 else vec(est.value)
+    print(f"   relative error vs lqr.grad: batched {float(torch.linalg.norm(v - g) / torch.linalg.norm(g)):.3g}"
           f" (truncation at tau = {HORIZON} biases it), loop ({loop_rollouts} rollouts)"
           f" {float(np.linalg.norm(g_loop - g.numpy()) / np.linalg.norm(g.numpy())):.3g}")
 

@@ -12,7 +12,7 @@ Two problems (lqrlib.systems):
 Starts: 10 per problem, seeded; building theta0 = 0.1 N(0, I) (redrawn until gamma-stabilizing;
 K = 0 is stabilizing, the open loop is stable), example theta0 uniform in [-2, 2]^2 (redrawn
 until stabilizing). Stopping: the relative gradient |grad_theta J| max(|theta|, 1) / J <= tol
-(lqrlib.policies.relative_gradient; tol = 1e-8; the Newton rows also to 1e-10 for the moonshot).
+(lqrlib.relative_gradient; tol = 1e-8; the Newton rows also to 1e-10 for the moonshot).
 Seconds: the median over --repeats runs of each start, then the median over starts; ratios are
 medians of per-start ratios to exact Newton.
 """
@@ -36,29 +36,26 @@ import numpy as np
 import torch
 
 from _common import machine_info, table  # (also puts book/ on sys.path)
-from baselines import minimize  # the book's scipy baselines (book/baselines.py)
-from lqrlib import systems
-from lqrlib.policies import (
-    OutputFeedback,
-    SparsityPattern,
-    classical_iteration,
-    run,
-)
+from baselines import classical_iteration, minimize  # the book's baselines (book/baselines.py)
+from lqrlib import OutputFeedback, SparsityPattern, run, systems
 
-#: name -> (callable(lqr, pol, theta0, tol, max_iter) -> PolicyHistory)
+
+def _run(rule, **kw):
+    """``callable(lqr, pol, theta0, tol, max_iter) -> lqrlib.History`` for one rule of lqrlib.run."""
+    return lambda lqr, p, t, tol, it: run(lqr, t, rule, policy=p, grad_tol=tol, max_iter=it, **kw)
+
+
+#: name -> (callable(lqr, pol, theta0, tol, max_iter) -> lqrlib.History)
 METHODS = {
-    "gradient": lambda lqr, p, t, tol, it: run(lqr, p, t, "gradient", grad_tol=tol, max_iter=it),
-    "Gauss-Newton (unit step)": lambda lqr, p, t, tol, it: run(
-        lqr, p, t, "gauss_newton", line_search="fixed", grad_tol=tol, max_iter=it),
+    "gradient": _run("gradient"),
+    "Gauss-Newton (unit step)": _run("gauss_newton", line_search="fixed"),
     "classical (scipy Lyapunov)": lambda lqr, p, t, tol, it: classical_iteration(
         lqr, p, t, grad_tol=tol, max_iter=it),
-    "Gauss-Newton (Armijo)": lambda lqr, p, t, tol, it: run(lqr, p, t, "gauss_newton", grad_tol=tol, max_iter=it),
-    "Newton (diagonal damping)": lambda lqr, p, t, tol, it: run(lqr, p, t, "newton", grad_tol=tol, max_iter=it),
-    "Newton (eigen modification)": lambda lqr, p, t, tol, it: run(
-        lqr, p, t, "newton", damping="eigen", grad_tol=tol, max_iter=it),
-    "Newton or Gauss-Newton (better unit step)": lambda lqr, p, t, tol, it: run(
-        lqr, p, t, "newton_gn", grad_tol=tol, max_iter=it),
-    "Newton-CG (hvp)": lambda lqr, p, t, tol, it: run(lqr, p, t, "newton_cg", grad_tol=tol, max_iter=it),
+    "Gauss-Newton (Armijo)": _run("gauss_newton"),
+    "Newton (diagonal damping)": _run("newton"),
+    "Newton (eigen modification)": _run("newton", damping="eigen"),
+    "Newton or Gauss-Newton (better unit step)": _run("newton_gn"),
+    "Newton-CG (hvp)": _run("newton_cg"),
     "scipy BFGS": lambda lqr, p, t, tol, it: minimize(lqr, p, t, "BFGS", grad_tol=tol, max_iter=it),
     "scipy trust-ncg (hvp)": lambda lqr, p, t, tol, it: minimize(lqr, p, t, "trust-ncg", grad_tol=tol, max_iter=it),
 }

@@ -24,10 +24,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from lqrlib import LQR, FullGain
 from lqrlib._validation import as_tensor, check_finite
 from lqrlib.errors import LQRInputError, NotStabilizingError, collect_ill_conditioned
-from lqrlib.linalg import unvec, vec
-from lqrlib.lqr import LQR
 
 __all__ = ["CurvatureAtlas", "curvature_atlas"]
 
@@ -122,25 +121,6 @@ def _axis(x, name):
     return arr.numpy()
 
 
-def _full_gain(lqr):
-    """``(gain, point, gn_direction)`` of :func:`curvature_atlas` for the full gain, ``theta = vec(K)``."""
-    m, n = lqr.m, lqr.n
-    if m * n != 2:
-        raise LQRInputError(f"the atlas needs a gain with two entries (m * n == 2), got m = {m}, n = {n}")
-
-    def gain(theta):
-        return unvec(theta, m, n)
-
-    def point(theta):
-        pt = lqr.at(gain(theta))
-        return pt, pt
-
-    def gn_direction(pt):
-        return vec(-torch.linalg.solve(pt.G, pt.E))
-
-    return gain, point, gn_direction
-
-
 def _policy_class(lqr, policy):
     """``(gain, point, gn_direction)`` of :func:`curvature_atlas` for a two-parameter class, in ``theta``."""
     policy.check(lqr)
@@ -162,7 +142,7 @@ def curvature_atlas(lqr, k1, k2, policy=None):
 
     The book's one gain grid: the full gain of a system with two gain entries
     (``policy=None``), or a two-parameter policy class ``K(theta)``
-    (:class:`lqrlib.policies.LinearPolicy` with ``p == 2``), in ``theta``.
+    (:class:`lqrlib.LinearPolicy` with ``p == 2``), in ``theta``.
 
     Parameters
     ----------
@@ -193,7 +173,7 @@ def curvature_atlas(lqr, k1, k2, policy=None):
     -----
     One batched eigenvalue computation gives the radii; every cell inside
     the set or within 1e-6 of its boundary is then judged by
-    :meth:`lqrlib.LQR.at` (or :meth:`~lqrlib.policies.LinearPolicy.at`),
+    :meth:`lqrlib.LQR.at` (or :meth:`lqrlib.LinearPolicy.at`),
     whose stability decision (:func:`lqrlib.linalg.gamma_stability`) marks
     the cell, so ``stabilizing`` is ``discounted_radius < 1 - 4 n eps`` cell by cell;
     stabilizing points are evaluated there (the closed forms of Eqs 8, 16,
@@ -202,7 +182,9 @@ def curvature_atlas(lqr, k1, k2, policy=None):
     """
     if not isinstance(lqr, LQR):
         raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
-    gain, point, gn_direction = _full_gain(lqr) if policy is None else _policy_class(lqr, policy)
+    if policy is None and lqr.m * lqr.n != 2:
+        raise LQRInputError(f"the atlas needs a gain with two entries (m * n == 2), got m = {lqr.m}, n = {lqr.n}")
+    gain, point, gn_direction = _policy_class(lqr, FullGain(lqr.m, lqr.n) if policy is None else policy)
     k1, k2 = _axis(k1, "k1"), _axis(k2, "k2")
     shape = (k2.size, k1.size)
     K1, K2 = np.meshgrid(k1, k2)

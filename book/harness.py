@@ -18,10 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from lqrlib import fuzz
+from lqrlib import fuzz, run
 from lqrlib._validation import check_positive_float, check_positive_int
 from lqrlib.errors import LQRInputError
-from lqrlib.optimizers import run
 
 __all__ = [
     "Comparison",
@@ -144,7 +143,7 @@ def draw_starts(lqr, K_star, count, scale, seed, max_draws=500):
 class Comparison:
     """Histories of several rules from the same starts.
 
-    ``histories[rule]`` is a list of :class:`lqrlib.optimizers.History`, one per start.
+    ``histories[rule]`` is a list of :class:`lqrlib.History`, one per start.
     """
 
     lqr: object
@@ -193,7 +192,7 @@ class Comparison:
         """
         per = []
         for h in self.histories[rule]:
-            moved = [k for k in range(h.iterations) if not torch.equal(h.gains[k], h.gains[k + 1])]
+            moved = [k for k in range(h.iterations) if not np.array_equal(h.gains[k], h.gains[k + 1])]
             if moved:
                 k = moved[-1] + 1
                 per.append(float(h.time[k]) / k)
@@ -209,21 +208,18 @@ class Comparison:
 
 def compare_rules(lqr, starts, rules, K_star=None, tol=1e-8, max_iter=100, line_search="armijo",
                   step_sizes=None, damping="diagonal", diagnostics=False):
-    """Run each rule from each start (see :func:`lqrlib.optimizers.run`).
+    """Run each rule from each start to ``|K - K*|_F < tol`` (see :func:`lqrlib.run`; no gradient test).
 
-    ``step_sizes`` maps a rule to its step (fixed) or initial step (Armijo);
-    ``max_iter`` may be an int or a dict per rule.
+    ``step_sizes`` maps a rule to its step (fixed) or first Armijo trial.
     """
     K_star = lqr.optimal_gain() if K_star is None else K_star
     step_sizes = step_sizes or {}
-    histories = {}
-    for rule in rules:
-        cap = max_iter[rule] if isinstance(max_iter, dict) else max_iter
-        histories[rule] = [
-            run(lqr, K0, rule, line_search=line_search, step_size=step_sizes.get(rule), K_star=K_star, tol=tol,
-                max_iter=cap, damping=damping, diagnostics=diagnostics)
-            for K0 in starts
-        ]
+    histories = {
+        rule: [run(lqr, K0, rule, line_search=line_search, step_size=step_sizes.get(rule), damping=damping,
+                   grad_tol=None, tol=tol, K_star=K_star, max_iter=max_iter, diagnostics=diagnostics)
+               for K0 in starts]
+        for rule in rules
+    }
     settings = dict(rules=tuple(rules), tol=tol, max_iter=max_iter, line_search=line_search,
                     step_sizes=dict(step_sizes), damping=damping)
     return Comparison(lqr, K_star, starts, histories, settings)

@@ -27,11 +27,10 @@ from harness import (
     relative_error,
     stabilizing_draws,
 )
-from lqrlib import BACKENDS, PolicyPoint, fuzz, systems
+from lqrlib import BACKENDS, PolicyPoint, direction, fuzz, run, systems
 from lqrlib._validation import check_positive_float, check_positive_int
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
 from lqrlib.linalg import unvec, vec
-from lqrlib.optimizers import direction, run
 from lqrlib.riccati import riccati_gain, riccati_map_iterates, riccati_solution
 
 __all__ = [
@@ -94,7 +93,7 @@ def closed_forms_vs_autograd(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
     grad, hess, gn = {}, {}, {}
     for backend in BACKENDS:
         pt = PolicyPoint(lqr, K, backend)
-        grad[backend] = relative_error(pt.grad, g_ad)
+        grad[backend] = relative_error(vec(pt.grad), g_ad)
         hess[backend] = relative_error(pt.hessian, H_ad)
         gn[backend] = relative_error(pt.gauss_newton, H_ad)
     opt = lqr.at(lqr.optimal_gain())
@@ -470,7 +469,7 @@ def newton_spread_sweep(lqr, spreads=(0.02, 0.05, 0.1, 0.2, 0.5, 1.0), relative=
     tol : float
         A run stops once ``|K - K*|_F < tol``.
     damping : {"diagonal", "eigen", "none"}
-        Newton's treatment of an indefinite Hessian (:func:`lqrlib.optimizers.run`).
+        Newton's treatment of an indefinite Hessian (:func:`lqrlib.run`).
 
     Returns
     -------
@@ -509,11 +508,11 @@ def newton_spread_sweep(lqr, spreads=(0.02, 0.05, 0.1, 0.2, 0.5, 1.0), relative=
             D = direction(pt, "newton", damping)
             dist[i, j] = d0
             eig[i, j] = float(torch.linalg.eigvalsh(pt.hessian)[0])
-            resid = pt.grad - pt.hessian @ vec(K0 - K_star)
+            resid = vec(pt.grad) - pt.hessian @ vec(K0 - K_star)
             curv[i, j] = float(torch.linalg.vector_norm(resid)) / (abs(eig[i, j]) * d0)
             ratio[i, j] = float(torch.linalg.matrix_norm(D)) / d0
             first[i, j] = not lqr.is_stabilizing(K0 + D)
-            h = run(lqr, K0, "newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=tol,
+            h = run(lqr, K0, "newton", line_search="fixed", step_size=1.0, grad_tol=None, K_star=K_star, tol=tol,
                     max_iter=iterations, damping=damping)
             left[i, j] = h.reason.startswith("fixed step left")
             ferr[i, j] = h.error[-1]
@@ -534,7 +533,8 @@ def reference_solvers(lqr, tol=1e-8, repeats=5):
     K0 = torch.zeros(lqr.m, lqr.n, dtype=lqr.dtype, device=lqr.device)
     if lqr.is_stabilizing(K0):
         # Hewer's policy iteration is unit-step Gauss-Newton
-        h = run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=tol, max_iter=200)
+        h = run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1.0, grad_tol=None, K_star=K_star, tol=tol,
+                max_iter=200)
         out.update(hewer_iterations=h.iterations, hewer_seconds=float(h.time[-1]), hewer_converged=h.converged)
     return out
 

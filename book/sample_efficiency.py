@@ -48,7 +48,7 @@ import torch
 from lqrlib import systems
 from lqrlib._validation import check_positive_float, check_positive_int
 from lqrlib.errors import LQRInputError
-from lqrlib.linalg import unvec
+from lqrlib.linalg import unvec, vec
 from lqrlib.sampling._common import check_gain
 from lqrlib.sampling.environment import GAUSSIAN, LQRSimulator, as_noise
 from lqrlib.sampling.newton import hessian_from_transitions, newton_from_transitions
@@ -527,7 +527,7 @@ def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.0
 
     out = {k: np.empty((seeds, len(sizes))) for k in ESTIMATORS}
     GE = torch.cat([pt.G, pt.E], 1)
-    D_true = -unvec(torch.linalg.solve(pt.hessian, pt.grad), m, n)
+    D_true = -unvec(torch.linalg.solve(pt.hessian, vec(pt.grad)), m, n)
     for s in range(seeds):
         for j, N in enumerate(sizes):
             gen = torch.Generator(device=lqr.device).manual_seed(seed + 1000 * s + j)

@@ -30,6 +30,8 @@ from .errors import (
 )
 from .linalg import SteinSolver, commutation, solve_stein, solve_stein_kronecker, spectral_radius, unvec, vec
 from .lqr import BACKENDS, LQR, PolicyPoint
+from .optimizers import Armijo, History, armijo_step, direction, relative_gradient, run
+from .policies import FullGain, LinearPolicy, OutputFeedback, SparsityPattern
 
 __all__ = [
     "LQR",
@@ -47,6 +49,16 @@ __all__ = [
     "spectral_radius",
     "unvec",
     "vec",
+    "run",
+    "Armijo",
+    "History",
+    "armijo_step",
+    "direction",
+    "relative_gradient",
+    "LinearPolicy",
+    "FullGain",
+    "SparsityPattern",
+    "OutputFeedback",
 ]
 
 __version__ = "0.1.0"

@@ -19,6 +19,7 @@ import torch
 from . import conditioning, fuzz, structured
 from ._validation import check_positive_float, check_positive_int
 from .errors import IllConditionedWarning, LQRInputError, collect_ill_conditioned
+from .linalg import vec
 from .lqr import LQR
 
 __all__ = ["reference", "margin_system", "in_dtype", "relative_errors", "contract_errors"]
@@ -218,12 +219,12 @@ def _errors_at(pt, ref, low):
         x = np.asarray(x.detach().double().cpu().numpy() if isinstance(x, torch.Tensor) else x, dtype=float)
         return float(np.linalg.norm(x - r) / np.linalg.norm(r))
 
-    ones = torch.ones(low.m * low.n, dtype=low.dtype)
+    ones = torch.ones(low.m, low.n, dtype=low.dtype)
     return {
         "cost": err(pt.cost, ref["cost"]),
-        "grad": err(pt.grad, ref["grad"]),
+        "grad": err(vec(pt.grad), ref["grad"]),
         "hessian": err(pt.hessian, ref["hessian"]),
-        "hvp": err(pt.hvp(ones), ref["hessian"] @ np.ones(low.m * low.n)),
+        "hvp": err(vec(pt.hvp(ones)), ref["hessian"] @ np.ones(low.m * low.n)),
         "estimate": pt.stein.error_estimate(),
         "path": pt.stein.path,
     }
@@ -255,9 +256,8 @@ def contract_errors(lqr, K, ref, dtype=torch.float64):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IllConditionedWarning)
         pt = low.at(Kl)
-        cost, grad, hess = pt.cost, pt.grad, pt.hessian
-        ones = torch.ones(low.m * low.n, dtype=dtype)
-        hv = pt.hvp(ones)
+        cost, grad, hess = pt.cost, vec(pt.grad), pt.hessian
+        hv = vec(pt.hvp(torch.ones(low.m, low.n, dtype=dtype)))
         lam = float(torch.linalg.vector_norm(pt.transition_term.detach().double()))
         sc = conditioning.scales(pt)
         est = conditioning.estimates(pt, lam_norm=lam)

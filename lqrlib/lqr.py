@@ -23,7 +23,7 @@ from ._validation import (
 )
 from .backends import BACKENDS
 from .errors import LQRInputError, NotStabilizingError, not_stabilizing_message
-from .linalg import SteinSolver, discounted_radius, gamma_stability, unvec, vec
+from .linalg import SteinSolver, discounted_radius, gamma_stability, unvec
 from .riccati import optimal_gain
 
 __all__ = ["LQR", "PolicyPoint", "BACKENDS"]
@@ -66,6 +66,13 @@ class LQR:
     inputs, float64 on the CPU otherwise. Gains ``K`` may be given as
     ``(m, n)`` matrices or as ``theta = vec(K)`` of length ``m*n`` (columns
     stacked, as in the paper).
+
+    Shapes: in K-space every gradient, residual, direction and
+    Hessian-vector product is an ``(m, n)`` matrix (:meth:`grad`,
+    :meth:`residual`, :meth:`natural_direction`, :meth:`hvp`); the
+    Gauss-Newton matrix, Lambda and the Hessian are ``(mn, mn)`` in ``vec``
+    order, so ``vec(hvp(K, V)) = hessian(K) @ vec(V)``. In ``theta``
+    (:class:`lqrlib.LinearPolicy`) everything is a vector.
 
     Raises
     ------
@@ -242,7 +249,7 @@ class LQR:
         return self.at(K, backend).E
 
     def grad(self, K, backend=None):
-        """Eq 16: ``vec(2 (R K - gamma B' P Acl) Sigma)``, length m*n."""
+        """Eq 16: the m x n gradient ``2 (R K - gamma B' P Acl) Sigma``."""
         return self.at(K, backend).grad
 
     def natural_direction(self, K, backend=None):
@@ -264,11 +271,10 @@ class LQR:
         return self.at(K, backend).hessian
 
     def hvp(self, K, V, backend=None):
-        """Exact Hessian times ``V`` without forming the Hessian.
+        """Exact Hessian times directions ``V`` (shape ``(..., m, n)``), without forming the Hessian.
 
-        ``V`` may be ``vec``-shaped ``(..., m*n)`` or matrix-shaped
-        ``(..., m, n)``; the result has the same shape. ``O(n^3)`` per
-        direction with the structured backend.
+        The result has the shape of ``V``; ``O(n^3)`` per direction with the
+        structured backend.
         """
         return self.at(K, backend).hvp(V)
 
@@ -347,7 +353,7 @@ class PolicyPoint:
 
     @cached_property
     def grad(self):
-        """Gradient, Eq 16, as vec."""
+        """Gradient, Eq 16, the m x n matrix ``2 E Sigma``."""
         S = self.Sigma  # before E, so that E's estimate can use Sigma's bounds as well
         conditioning.check(self, "grad")  # issue 16 hook: the derivative estimate
         return structured.gradient(self.E, S)
@@ -370,17 +376,13 @@ class PolicyPoint:
         return (H + H.mT) / 2
 
     def hvp(self, V):
-        """Exact Hessian times ``V`` (vec- or matrix-shaped; see :meth:`LQR.hvp`)."""
+        """Exact Hessian times directions ``V`` of shape ``(..., m, n)`` (see :meth:`LQR.hvp`)."""
         s = self.lqr
         m, n = s.m, s.n
         V = as_tensor(V, "V", s.dtype, s.device)
         check_finite(V.detach(), "V")
-        as_matrix = V.dim() >= 2 and tuple(V.shape[-2:]) == (m, n)
-        if not as_matrix and (V.dim() < 1 or V.shape[-1] != m * n):
-            raise LQRInputError(
-                f"V must have shape (..., {m * n}) or (..., {m}, {n}), got {tuple(V.shape)}"
-            )
-        Vm = V if as_matrix else unvec(V, m, n)
-        out = self._impl.hvp(self, Vm)
-        conditioning.check_hvp(self, Vm, out)
-        return out if as_matrix else vec(out)
+        if V.dim() < 2 or tuple(V.shape[-2:]) != (m, n):
+            raise LQRInputError(f"V must have shape (..., {m}, {n}) (a vec v: unvec(v, m, n)), got {tuple(V.shape)}")
+        out = self._impl.hvp(self, V)
+        conditioning.check_hvp(self, V, out)
+        return out

@@ -1,102 +1,87 @@
-"""Policy-optimization rules for the discounted LQR and the loop that runs them.
+"""Policy-optimization rules, their line search and the one loop that runs them.
 
-Rules (the update direction ``D`` at a gain ``K``; ``E = R K - gamma B'P Acl``,
-``G = R + gamma B'PB``):
+Rules (the direction ``d`` in ``theta``, :mod:`lqrlib.policies`; for the full
+gain ``theta = vec(K)``, ``E = R K - gamma B'P Acl``, ``G = R + gamma B'PB``):
 
 ================  =======================================================
 rule              direction
 ================  =======================================================
-``gradient``      ``D = -grad J`` (Eq 16)
-``natural``       ``D = -2 E``: the gradient preconditioned by the Fisher
-                  proxy ``Sigma kron I`` (Fazel et al. 2018)
-``gauss_newton``  ``D = -H^{-1} grad J = -G^{-1} E`` with H of Eq 19
-``newton``        ``D = -(H + gamma Lambda + damping)^{-1} grad J`` (Eq 21)
-``newton_cg``     the same Newton system solved by conjugate gradients
-                  with Hessian-vector products only (no mn x mn matrix)
+``gradient``      ``-grad J`` (Eq 16)
+``natural``       the gradient preconditioned by the Fisher proxy
+                  ``Sigma kron I`` (Fazel et al. 2018): ``-2 E`` in K
+``gauss_newton``  ``-H^{-1} grad J`` with H of Eq 19: ``-G^{-1} E`` in K
+``newton``        ``-(H + gamma Lambda + delta I)^{-1} grad J`` (Eq 21),
+                  ``delta`` from the ``damping`` rule
+``newton_cg``     the Newton system by truncated conjugate gradients,
+                  Hessian-vector products only
+``newton_gn``     the better of the unit Newton and Gauss-Newton steps
+                  (Gauss-Newton with the line search if neither passes)
 ================  =======================================================
 
-Sign convention (the one used throughout lqrlib): a direction ``D`` is
-*added*, ``K_next = K + a D``, and every function that returns a direction
-returns a descent direction. Hewer's (1971) policy iteration
-``K+ = gamma G^{-1} B'PA`` is unit-step Gauss-Newton,
-``run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1.0)``
-(:func:`hewer_update` is its formula, kept as an independent check).
-
-Each rule runs with a fixed step (the paper's protocol) or with Armijo
-backtracking that rejects gains which are not gamma-stabilizing (the
-published reconstruction's protocol, see the book). Newton needs a rule for an indefinite Hessian:
-``diagonal`` damping (the reconstruction's: ``delta = max(2 delta, 1e-10 max|H|)``
-from 0 until Cholesky succeeds) or ``eigen`` modification (eigenvalues replaced
-by their absolute values, floored; Nocedal & Wright 2006, Sec. 3.4).
+Sign convention: a direction is *added*, ``theta_next = theta + a d``, and
+every direction is a descent direction. Hewer's (1971) policy iteration is
+unit-step Gauss-Newton, ``run(lqr, K0, "gauss_newton", line_search="fixed",
+step_size=1.0)``. Damping (``damping=``) of an indefinite Hessian:
+``diagonal`` (``delta = max(2 delta, 1e-10 max|H|)`` from 0 until Cholesky
+succeeds, the reconstruction's), ``eigen`` (eigenvalues replaced by their
+absolute values, floored; Nocedal & Wright 2006, Sec. 3.4) or ``none``.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
 
 from ._validation import check_positive_float, check_positive_int
-from .errors import LQRInputError, NotStabilizingError, not_stabilizing_message
+from .errors import LQRInputError, NotStabilizingError
 from .linalg import unvec, vec
-from .riccati import riccati_gain
+from .policies import FullGain, LinearPolicy, ThetaPoint, _check_stabilizable
 
-__all__ = [
-    "RULES",
-    "LINE_SEARCHES",
-    "DAMPINGS",
-    "DEFAULT_INITIAL_STEP",
-    "Armijo",
-    "Direction",
-    "History",
-    "direction",
-    "solve_direction",
-    "damped_solve",
-    "hewer_update",
-    "armijo_step",
-    "truncated_cg",
-    "run",
-]
+__all__ = ["Armijo", "History", "armijo_step", "direction", "relative_gradient", "run"]
 
-RULES = ("gradient", "natural", "gauss_newton", "newton", "newton_cg")
+RULES = ("gradient", "natural", "gauss_newton", "newton", "newton_cg", "newton_gn")
 LINE_SEARCHES = ("armijo", "fixed")
 DAMPINGS = ("diagonal", "eigen", "none")
 
-#: Initial (Armijo) or constant (fixed) step of each rule: the reconstruction's
-#: 1e-2 / 0.5 / 1 / 1, and 1 for Newton-CG.
-DEFAULT_INITIAL_STEP = {
-    "gradient": 1e-2,
-    "natural": 0.5,
-    "gauss_newton": 1.0,
-    "newton": 1.0,
-    "newton_cg": 1.0,
-}
+#: First Armijo trial or fixed step of each rule when ``step_size`` is not given (the reconstruction's).
+_DEFAULT_STEP = {"gradient": 1e-2, "natural": 0.5, "gauss_newton": 1.0, "newton": 1.0, "newton_cg": 1.0,
+                 "newton_gn": 1.0}
+
+
+def _choice(value, name, choices):
+    if value not in choices:
+        raise LQRInputError(f"{name} must be one of {choices}, got {value!r}")
+    return value
 
 
 @dataclass(frozen=True)
 class Armijo:
     """Armijo backtracking parameters (the reconstruction's defaults).
 
-    Attributes
+    Parameters
     ----------
     c : float
-        Sufficient-decrease constant in ``J(K + a D) <= J(K) + c a <grad J, D>``.
+        Sufficient-decrease constant in ``J(K + a D) - J(K) <= c a <grad J, D>``, in (0, 1).
     shrink : float
-        Factor applied to the step after a rejected trial.
+        Factor applied to the step after a rejected trial, in (0, 1).
     tries : int
         Number of trial steps before the search gives up.
     slack : float
-        Relative allowance: a trial is also accepted when the decrease falls
-        short of the Armijo bound by at most ``slack |J(K)|``. The default,
-        0, is the textbook (and the reconstruction's) test. The search
-        decides on ``J(K + a D) - J(K)`` computed as one quantity by the
-        performance-difference identity (:meth:`lqrlib.PolicyPoint.cost_difference`),
-        accurate relative to the difference itself, so no allowance for the
-        rounding of two separate costs (``eps |J|``, about 2e-10 on the
-        pendulum) is needed; a positive ``slack`` only loosens the test.
+        A trial is also accepted when it misses the bound by at most
+        ``slack |J(K)|`` (0, the textbook test, by default). The difference is
+        computed by the performance-difference identity
+        (:meth:`lqrlib.PolicyPoint.cost_difference`), accurate relative to
+        itself, so no allowance for two rounded costs is needed.
+
+    Examples
+    --------
+    >>> from lqrlib import Armijo
+    >>> Armijo(shrink=0.25).tries
+    40
     """
 
     c: float = 1e-4
@@ -116,35 +101,83 @@ class Armijo:
 
 @dataclass
 class History:
-    """What one run of :func:`run` did, iterate by iterate (index 0 is the start).
+    """What one run did, iterate by iterate (index 0 is the start); numpy arrays only.
 
-    Arrays have one entry per iterate. ``step[k]`` (the step length) and
-    ``damping[k]`` (the damping added to, or the largest eigenvalue shift of,
-    Newton's Hessian) are what was used to go from iterate k to k+1 (NaN at
-    the last iterate); ``negative_curvature[k]`` says whether Newton-CG met
-    negative curvature there;
-    ``lambda_share[k]`` (``gamma |Lambda|_F / |H + gamma Lambda|_F``) and
-    ``min_eig[k]`` (smallest eigenvalue of the exact Hessian) are NaN where the
-    Hessian was not computed (rules that never form it, unless
-    ``diagnostics=True``). ``time[k]`` is the wall time spent by the algorithm
-    up to iterate k; diagnostics are not counted.
+    Per-update entries (``step``, ``shift``, ``negative_curvature``) at
+    index k describe the move from iterate k to k+1 (NaN / False at the last).
+
+    Attributes
+    ----------
+    rule : str
+        The rule (:func:`run`) or the baseline's name.
+    thetas : numpy.ndarray, shape (k+1, p)
+        The parameters (``vec(K)`` for the full gain).
+    gains : numpy.ndarray, shape (k+1, m, n)
+        The gains ``K(theta)``.
+    cost : numpy.ndarray
+        ``J`` at each iterate.
+    grad_norm : numpy.ndarray
+        ``|grad_theta J|_2``.
+    relative_grad : numpy.ndarray
+        The stopping measure of :func:`relative_gradient`.
+    evaluations : numpy.ndarray
+        Closed-loop evaluations (Stein solve pairs, or objective calls) up to each iterate.
+    time : numpy.ndarray
+        Wall seconds spent by the algorithm up to each iterate (diagnostics excluded).
+    converged : bool
+        Whether a stopping test passed.
+    reason : str
+        Why the run stopped.
+    line_search : str
+        ``"armijo"``, ``"fixed"`` or ``"none"``.
+    damping : str
+        Newton's damping rule (``"none"`` for the other rules).
+    error : numpy.ndarray or None
+        ``|K - K*|_F`` (NaN without ``K*``).
+    step : numpy.ndarray or None
+        Step length of each update.
+    shift : numpy.ndarray or None
+        Damping ``delta`` added to Newton's Hessian (``"eigen"``: the largest eigenvalue shift).
+    negative_curvature : numpy.ndarray or None
+        Whether Newton-CG met negative curvature.
+    lambda_share : numpy.ndarray or None
+        ``gamma |Lambda_theta|_F / |Hess_theta|_F`` (NaN where no Hessian was formed).
+    min_eig : numpy.ndarray or None
+        Smallest eigenvalue of ``Hess_theta`` (NaN where no Hessian was formed).
+
+    Examples
+    --------
+    >>> from lqrlib import run, systems
+    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton", max_iter=3, grad_tol=None)
+    >>> h.iterations, h.gains.shape, type(h.cost).__name__
+    (3, (4, 1, 2), 'ndarray')
     """
 
     rule: str
-    line_search: str
-    damping_rule: str
-    gains: torch.Tensor
+    thetas: np.ndarray
+    gains: np.ndarray
     cost: np.ndarray
-    error: np.ndarray
     grad_norm: np.ndarray
-    step: np.ndarray
-    damping: np.ndarray
-    negative_curvature: np.ndarray
-    lambda_share: np.ndarray
-    min_eig: np.ndarray
+    relative_grad: np.ndarray
+    evaluations: np.ndarray
     time: np.ndarray
     converged: bool
     reason: str
+    line_search: str = "none"
+    damping: str = "none"
+    error: np.ndarray | None = None
+    step: np.ndarray | None = None
+    shift: np.ndarray | None = None
+    negative_curvature: np.ndarray | None = None
+    lambda_share: np.ndarray | None = None
+    min_eig: np.ndarray | None = None
+
+    def __post_init__(self):  # pad per-update arrays to one entry per iterate; absent ones are NaN / False
+        count = len(self.cost)
+        for f in fields(self)[12:]:
+            x = [] if getattr(self, f.name) is None else list(getattr(self, f.name))
+            fill = False if f.name == "negative_curvature" else math.nan
+            setattr(self, f.name, np.asarray(x + [fill] * (count - len(x))))
 
     @property
     def iterations(self):
@@ -152,59 +185,54 @@ class History:
         return len(self.cost) - 1
 
     @property
+    def theta(self):
+        """The final parameters."""
+        return self.thetas[-1]
+
+    @property
     def K(self):
         """The final gain."""
         return self.gains[-1]
 
     def __repr__(self):
-        return (
-            f"History(rule={self.rule!r}, iterations={self.iterations}, converged={self.converged}, "
-            f"reason={self.reason!r}, final error={self.error[-1]:.3g}, cost={self.cost[-1]:.6g})"
-        )
+        return (f"History(rule={self.rule!r}, iterations={self.iterations}, converged={self.converged}, "
+                f"reason={self.reason!r}, cost={self.cost[-1]:.10g}, relative grad={self.relative_grad[-1]:.2g})")
 
 
-def _check_choice(value, name, choices):
-    if value not in choices:
-        raise LQRInputError(f"{name} must be one of {choices}, got {value!r}")
-    return value
+def relative_gradient(pt):
+    """The scale-free stationarity measure ``|grad J| max(|theta|, 1) / J`` (Dennis and Schnabel 1983, Sec. 7.2).
 
-
-def hewer_update(pt):
-    """Hewer's policy-iteration step ``K+ = gamma (R + gamma B'PB)^{-1} B'PA`` at a point."""
-    return riccati_gain(pt.lqr, pt.P)
-
-
-def damped_solve(H, g, damping="diagonal"):
-    """The Newton step ``d`` for a possibly indefinite Hessian ``H`` and gradient ``g``.
+    Invariant under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and
+    independent of where a run started; :func:`run`'s ``grad_tol`` tests it.
 
     Parameters
     ----------
-    H : torch.Tensor
-        Symmetric ``(p, p)`` matrix.
-    g : torch.Tensor
-        ``(p,)`` gradient.
-    damping : {"diagonal", "eigen", "none"}
-        ``"diagonal"``: solve ``(H + delta I) d = -g`` with ``delta`` doubled
-        from ``1e-10 max|H_ij|`` (starting at 0) until Cholesky succeeds (the
-        reconstruction's rule); ``"eigen"``: replace the eigenvalues of ``H`` by
-        their absolute values, floored at ``1e-8 max|lambda|``; ``"none"``: the
-        plain solve ``H d = -g``.
+    pt : PolicyPoint or ThetaPoint
+        A point from :meth:`lqrlib.LQR.at` (``theta = vec(K)``) or :meth:`lqrlib.LinearPolicy.at`.
 
     Returns
     -------
-    (d, delta) : (torch.Tensor, float)
-        The step and the damping used (for ``"eigen"``, the largest
-        eigenvalue shift).
+    float
+
+    Examples
+    --------
+    >>> from lqrlib import relative_gradient, systems
+    >>> lqr = systems.pendulum()
+    >>> relative_gradient(lqr.at(lqr.optimal_gain())) < 1e-10
+    True
     """
-    _check_choice(damping, "damping", DAMPINGS)
+    x = pt.theta if isinstance(pt, ThetaPoint) else pt.K
+    return float(pt.grad.norm()) * max(float(x.norm()), 1.0) / abs(float(pt.cost))
+
+
+def _damped_solve(H, g, damping):
+    """The Newton step ``d`` for a possibly indefinite ``H`` (``damping`` rule) and the shift used."""
     if damping == "none":
         return -torch.linalg.solve(H, g), 0.0
     if damping == "eigen":
         lam, U = torch.linalg.eigh(H)
-        floor = 1e-8 * float(lam.abs().max())
-        lam_mod = lam.abs().clamp_min(floor)
-        d = -U @ ((U.mT @ g) / lam_mod)
-        return d, float((lam_mod - lam).max())
+        lam_mod = lam.abs().clamp_min(1e-8 * float(lam.abs().max()))
+        return -U @ ((U.mT @ g) / lam_mod), float((lam_mod - lam).max())
     eye = torch.eye(H.shape[0], dtype=H.dtype, device=H.device)
     delta, base = 0.0, 1e-10 * float(H.abs().max())
     for _ in range(200):
@@ -215,37 +243,11 @@ def damped_solve(H, g, damping="diagonal"):
     raise LQRInputError("diagonal damping did not make the Hessian positive definite in 200 doublings")
 
 
-def truncated_cg(hvp, g, max_iter):
-    """Truncated conjugate gradients on ``Hess d = -g`` with Hessian-vector products (lqrlib's one CG).
+def _truncated_cg(hvp, g, max_iter):
+    """Truncated CG on ``Hess d = -g`` (Nocedal & Wright 2006, Alg. 7.1): ``(d, negative curvature met)``.
 
-    Stops at a relative residual ``min(0.5, sqrt|g|) |g|`` (Nocedal & Wright
-    2006, Alg. 7.1) or after ``max_iter`` products; on negative curvature
-    returns the iterate so far (``-g`` at the first step), a descent
-    direction either way. Serves Newton-CG in K (:func:`solve_direction`) and
-    in theta (:func:`lqrlib.policies.run`).
-
-    Parameters
-    ----------
-    hvp : callable
-        ``v -> Hess v`` for vectors shaped like ``g``.
-    g : torch.Tensor
-        The gradient (a vector).
-    max_iter : int
-        Most Hessian-vector products.
-
-    Returns
-    -------
-    (torch.Tensor, int, bool)
-        The direction, the products used, and whether negative curvature was met.
-
-    Examples
-    --------
-    >>> import torch
-    >>> H = 2 * torch.eye(2, dtype=torch.float64)  # one product
-    >>> g = torch.tensor([2.0, 4.0], dtype=torch.float64)
-    >>> d, used, negative = truncated_cg(lambda v: H @ v, g, 2)
-    >>> d.tolist(), used, negative
-    ([-1.0, -2.0], 1, False)
+    Stops at a residual ``min(0.5, sqrt|g|) |g|``; on negative curvature it
+    returns the iterate so far (``-g`` at the first step), a descent direction.
     """
     gn = float(g.norm())
     eta = min(0.5, math.sqrt(gn)) * gn
@@ -254,75 +256,71 @@ def truncated_cg(hvp, g, max_iter):
         Hp = hvp(p)
         curv = float(p @ Hp)
         if curv <= 0:
-            return (-g if k == 0 else d), k + 1, True
+            return (-g if k == 0 else d), True
         alpha = float(r @ r) / curv
-        d = d + alpha * p
-        r_new = r + alpha * Hp
+        d, r_new = d + alpha * p, r + alpha * Hp
         if float(r_new.norm()) <= eta:
-            return d, k + 1, False
+            break
         p, r = -r_new + (float(r_new @ r_new) / float(r @ r)) * p, r_new
-    return d, max_iter, False
+    return d, False
 
 
-@dataclass(frozen=True)
-class Direction:
-    """A descent direction and how it was obtained (see :func:`solve_direction`).
-
-    Attributes
-    ----------
-    D : torch.Tensor
-        The m x n direction, added: ``K_next = K + a D``.
-    damping : float
-        Newton only: the damping ``delta`` added to the Hessian (``"diagonal"``)
-        or the largest eigenvalue shift (``"eigen"``); 0 otherwise.
-    negative_curvature : bool
-        Newton-CG only: whether conjugate gradients met negative curvature.
-    """
-
-    D: torch.Tensor
-    damping: float = 0.0
-    negative_curvature: bool = False
+def _theta_point(pt):
+    """A :class:`PolicyPoint` seen as the full gain's :class:`ThetaPoint` (``theta = vec(K)``)."""
+    if isinstance(pt, ThetaPoint):
+        return pt
+    return ThetaPoint(FullGain(pt.lqr.m, pt.lqr.n), pt, vec(pt.K))
 
 
-def solve_direction(pt, rule, damping="diagonal"):
-    """The descent direction of ``rule`` at the point ``pt``, with its damping and curvature report.
-
-    Returns
-    -------
-    Direction
-    """
-    s = pt.lqr
+def _direction(tp, rule, damping):
+    """``(d, shift, negative curvature)`` of ``rule`` at the :class:`ThetaPoint` ``tp``."""
     if rule == "gradient":
-        return Direction(-unvec(pt.grad, s.m, s.n))
+        return -tp.grad, 0.0, False
     if rule == "natural":
-        return Direction(-2 * pt.E)
+        return tp.natural_direction(), 0.0, False
     if rule == "gauss_newton":
-        # (2 Sigma kron G)^{-1} vec(2 E Sigma) = vec(G^{-1} E): no mn x mn solve needed.
-        return Direction(-torch.linalg.solve(pt.G, pt.E))
-    if rule == "newton":
-        d, delta = damped_solve(pt.hessian, pt.grad, damping)
-        return Direction(unvec(d, s.m, s.n), damping=delta)
-    if rule == "newton_cg":
-        d, _, negative = truncated_cg(pt.hvp, pt.grad, pt.grad.numel())
-        return Direction(unvec(d, s.m, s.n), negative_curvature=negative)
-    raise LQRInputError(f"rule must be one of {RULES}, got {rule!r}")
+        return tp.gauss_newton_direction(), 0.0, False
+    if rule in ("newton", "newton_gn"):
+        return (*_damped_solve(tp.hessian, tp.grad, damping), False)
+    d, negative = _truncated_cg(tp.hvp, tp.grad, 2 * tp.grad.numel())
+    return d, 0.0, negative
 
 
 def direction(pt, rule, damping="diagonal"):
-    """The descent direction ``D`` (an m x n matrix) of ``rule`` at the point ``pt``: ``K_next = K + step * D``.
+    """The descent direction of ``rule`` at a point, added: ``next = current + step * direction``.
 
-    :func:`solve_direction` also reports Newton's damping and Newton-CG's
-    negative curvature.
+    Parameters
+    ----------
+    pt : PolicyPoint or ThetaPoint
+        From :meth:`lqrlib.LQR.at` (the direction is an ``(m, n)`` matrix) or
+        :meth:`lqrlib.LinearPolicy.at` (a vector of length ``p``).
+    rule : str
+        One of ``gradient``, ``natural``, ``gauss_newton``, ``newton``,
+        ``newton_cg`` (``newton_gn`` chooses between steps, see :func:`run`).
+    damping : {"diagonal", "eigen", "none"}
+        Newton's rule for an indefinite Hessian.
+
+    Returns
+    -------
+    torch.Tensor
+
+    Examples
+    --------
+    >>> from lqrlib import direction, systems
+    >>> lqr = systems.pendulum()
+    >>> pt = lqr.at([[20.0, 10.0]])
+    >>> D = direction(pt, "natural")
+    >>> bool((D == -2 * pt.E).all()), tuple(D.shape)
+    (True, (1, 2))
     """
-    return solve_direction(pt, rule, damping).D
+    _choice(rule, "rule", RULES[:-1])
+    _choice(damping, "damping", DAMPINGS)
+    d = _direction(_theta_point(pt), rule, damping)[0]
+    return d if isinstance(pt, ThetaPoint) else unvec(d, pt.lqr.m, pt.lqr.n)
 
 
-def _point_if_stabilizing(lqr, K):
-    """``lqr.at(K)``, or None when ``K`` is not finite and gamma-stabilizing.
-
-    The point's own stability check decides, so a trial gain costs one
-    eigenvalue computation, not two (``is_stabilizing`` and then ``at``).
-    """
+def _point_or_none(lqr, K):
+    """``lqr.at(K)``, or None when ``K`` is not finite and gamma-stabilizing (one eigenvalue computation)."""
     if not bool(torch.isfinite(K.detach()).all()):
         return None
     try:
@@ -331,169 +329,162 @@ def _point_if_stabilizing(lqr, K):
         return None
 
 
-def armijo_step(lqr, pt, D, initial, params=Armijo()):
-    """Backtracking line search along ``D`` from the point ``pt``.
-
-    Accepts the first trial step ``a = initial * shrink^i`` whose gain is
-    gamma-stabilizing and satisfies ``J(K + a D) - J(K) <= c a <grad J, D>``
-    (plus ``params.slack |J(K)|``, 0 by default, see :class:`Armijo`). The
-    difference on the left is computed by the performance-difference
-    identity, not as two separately rounded costs: near K* the decrease is
-    below the rounding error of ``J`` itself, and comparing two costs would
-    accept steps that do not decrease J, or reject steps that do.
-
-    Returns
-    -------
-    (step, point) : (float, PolicyPoint) or (None, None)
-        The accepted step and the point there; ``(None, None)`` when no trial
-        was accepted or ``D`` is not a descent direction.
-    """
-    slope = float(pt.grad @ vec(D))
+def _armijo(lqr, pt, D, initial, params):
+    """:func:`armijo_step` that also returns the number of trials."""
+    slope = float((pt.grad * D).sum())
     if not slope < 0:
-        return None, None
+        return None, None, 0
     allowance = params.slack * abs(float(pt.cost)) if params.slack else 0.0
     a = initial
-    for _ in range(params.tries):
-        new = _point_if_stabilizing(lqr, pt.K + a * D)
+    for i in range(params.tries):
+        new = _point_or_none(lqr, pt.K + a * D)
         if new is not None and float(pt.cost_difference(new)) <= params.c * a * slope + allowance:
-            return a, new
+            return a, new, i + 1
         a *= params.shrink
-    return None, None
+    return None, None, params.tries
 
 
-def _hessian_diagnostics(pt):
-    H = pt.hessian
-    share = pt.lqr.gamma * float(torch.linalg.matrix_norm(pt.transition_term)) / float(
-        torch.linalg.matrix_norm(H)
-    )
-    return share, float(torch.linalg.eigvalsh(H)[0])
+def armijo_step(lqr, pt, D, initial, params=Armijo()):
+    """Backtracking along ``D`` from ``pt``: the first ``a = initial shrink^i`` that passes Armijo.
 
-
-class _Recorder:
-    """Collects one run's iterates and builds its :class:`History`."""
-
-    _KEYS = ("K", "cost", "error", "grad_norm", "time", "share", "min_eig", "step", "damping", "negative")
-
-    def __init__(self, K_star):
-        self.K_star = K_star
-        self.rec = {k: [] for k in self._KEYS}
-
-    def iterate(self, k, pt, elapsed):
-        """Record iterate ``k``; return ``(error, grad norm)``."""
-        cost, gnorm = float(pt.cost), float(pt.grad.norm())
-        if not math.isfinite(cost) or not math.isfinite(gnorm):
-            raise NotStabilizingError(f"non-finite cost or gradient at iteration {k}")
-        err = float(torch.linalg.matrix_norm(pt.K - self.K_star)) if self.K_star is not None else math.nan
-        for key, val in zip(("K", "cost", "error", "grad_norm", "time"),
-                            (pt.K.detach().clone(), cost, err, gnorm, elapsed)):
-            self.rec[key].append(val)
-        return err, gnorm
-
-    def diagnostics(self, share, lam_min):
-        self.rec["share"].append(share)
-        self.rec["min_eig"].append(lam_min)
-
-    def update(self, a, d):
-        """Record the step length and the direction's report for the update just taken."""
-        self.rec["step"].append(a)
-        self.rec["damping"].append(d.damping)
-        self.rec["negative"].append(d.negative_curvature)
-
-    def history(self, rule, line_search, damping, converged, reason):
-        rec, count = self.rec, len(self.rec["cost"])
-
-        def pad(xs, fill=math.nan):
-            return np.array(xs[: count - 1] + [fill] * (count - min(len(xs), count - 1)))
-
-        return History(
-            rule=rule,
-            line_search=line_search,
-            damping_rule=damping if rule == "newton" else "none",
-            gains=torch.stack(rec["K"]),
-            cost=np.array(rec["cost"]),
-            error=np.array(rec["error"]),
-            grad_norm=np.array(rec["grad_norm"]),
-            step=pad(rec["step"]),
-            damping=pad(rec["damping"]),
-            negative_curvature=pad(rec["negative"], False).astype(bool),
-            lambda_share=np.array(rec["share"]),
-            min_eig=np.array(rec["min_eig"]),
-            time=np.array(rec["time"]),
-            converged=converged,
-            reason=reason,
-        )
-
-
-def _take_step(lqr, pt, D, line_search, a0, armijo):
-    """The step length and the next point, or ``(None, reason)`` when no step is taken."""
-    if line_search == "fixed":
-        new = _point_if_stabilizing(lqr, pt.K + a0 * D)
-        return (a0, new) if new is not None else (None, "fixed step left the gamma-stabilizing set")
-    a, new = armijo_step(lqr, pt, D, a0, armijo)
-    return (a, new) if a is not None else (None, "line search found no acceptable step")
-
-
-def _check_run_inputs(lqr, K0, rule, line_search, step_size, K_star, tol, grad_tol, max_iter, damping):
-    _check_choice(rule, "rule", RULES)
-    _check_choice(line_search, "line_search", LINE_SEARCHES)
-    _check_choice(damping, "damping", DAMPINGS)
-    max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
-    tol = None if tol is None else check_positive_float(tol, "tol")
-    grad_tol = None if grad_tol is None else check_positive_float(grad_tol, "grad_tol")
-    a0 = DEFAULT_INITIAL_STEP[rule] if step_size is None else check_positive_float(step_size, "step_size")
-    K = lqr.as_gain(K0, "K0")
-    if not lqr.is_stabilizing(K):
-        raise NotStabilizingError(not_stabilizing_message("K0", lqr.discounted_radius(K)))
-    if K_star is None and tol is not None:
-        K_star = lqr.optimal_gain()
-    K_star = None if K_star is None else lqr.as_gain(K_star, "K_star")
-    return K, a0, K_star, tol, grad_tol, max_iter
-
-
-def run(
-    lqr,
-    K0,
-    rule,
-    line_search="armijo",
-    step_size=None,
-    K_star=None,
-    tol=1e-8,
-    grad_tol=None,
-    max_iter=100,
-    damping="diagonal",
-    armijo=Armijo(),
-    diagnostics=False,
-):
-    """Run one policy-optimization rule from ``K0`` and record its history.
+    A trial passes when its gain is gamma-stabilizing and
+    ``J(K + a D) - J(K) <= c a <grad J, D>`` (+ ``slack |J(K)|``), the
+    difference computed by the performance-difference identity, not as two
+    rounded costs (near K* the decrease is below the rounding of ``J``).
 
     Parameters
     ----------
     lqr : LQR
         The system.
-    K0 : array_like, shape (m, n) or (m*n,)
-        Starting gain; must be gamma-stabilizing.
+    pt : PolicyPoint
+        The current point, ``lqr.at(K)``.
+    D : torch.Tensor, shape (m, n)
+        The direction.
+    initial : float
+        The first trial step.
+    params : Armijo
+        Line-search parameters.
+
+    Returns
+    -------
+    (step, point) : (float, PolicyPoint) or (None, None)
+        ``(None, None)`` when no trial passed or ``D`` is not a descent direction.
+
+    Examples
+    --------
+    >>> from lqrlib import armijo_step, systems
+    >>> lqr = systems.pendulum()
+    >>> pt = lqr.at([[20.0, 10.0]])
+    >>> a, new = armijo_step(lqr, pt, -pt.grad, 1e-2)
+    >>> bool(new.cost < pt.cost)
+    True
+    """
+    return _armijo(lqr, pt, D, initial, params)[:2]
+
+
+def _better_unit_step(lqr, tp, d_newton, d_gn, c):
+    """Of the unit Newton and Gauss-Newton steps, the lower-cost one that passes Armijo (or None)."""
+    best = None
+    for d in (d_newton, d_gn):
+        slope = float(tp.grad @ d)
+        new = _point_or_none(lqr, tp.K + tp.policy.gain(d)) if slope < 0 else None
+        if new is not None:
+            diff = float(tp.point.cost_difference(new))
+            if diff <= c * slope and (best is None or diff < best[0]):
+                best = (diff, d, new)
+    return best
+
+
+def _start(lqr, policy, start):
+    policy.check(lqr)
+    name = "K0" if isinstance(policy, FullGain) else "theta0"
+    t = policy.theta(start, lqr, name)
+    try:
+        return policy.at(lqr, t)
+    except NotStabilizingError as err:
+        if not isinstance(policy, FullGain):
+            _check_stabilizable(lqr, policy)  # says so if no gain of the class can stabilize
+        raise NotStabilizingError(f"{name} is not gamma-stabilizing: {err}") from None
+
+
+def _hessian_diagnostics(tp):
+    H = tp.hessian
+    lam = tp.policy.pullback_matrix(tp.point.transition_term)
+    share = tp.point.lqr.gamma * float(torch.linalg.matrix_norm(lam)) / float(torch.linalg.matrix_norm(H))
+    return share, float(torch.linalg.eigvalsh(H)[0])
+
+
+def _step(lqr, tp, d, line_search, a0, armijo):
+    """``(new ThetaPoint or None, step, evaluations, failure reason)``; ``K(theta + a d) = K + a K(d)``."""
+    D = tp.policy.gain(d)
+    if line_search == "fixed":
+        new, a, evals = _point_or_none(lqr, tp.K + a0 * D), a0, 1
+    else:
+        a, new, evals = _armijo(lqr, tp.point, D, a0, armijo)
+    if new is None:
+        return None, None, evals, ("fixed step left the gamma-stabilizing set" if line_search == "fixed"
+                                   else "line search found no acceptable step")
+    return ThetaPoint(tp.policy, new, tp.theta + a * d), a, evals, None
+
+
+def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol, K_star, max_iter, armijo):
+    _choice(rule, "rule", RULES)
+    _choice(line_search, "line_search", LINE_SEARCHES)
+    _choice(damping, "damping", DAMPINGS)
+    if policy is not None and not isinstance(policy, LinearPolicy):
+        raise LQRInputError(f"policy must be a LinearPolicy, got {type(policy).__name__}")
+    if not isinstance(armijo, Armijo):
+        raise LQRInputError(f"armijo must be an lqrlib.Armijo, got {type(armijo).__name__}")
+    max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
+    grad_tol = None if grad_tol is None else check_positive_float(grad_tol, "grad_tol")
+    tol = None if tol is None else check_positive_float(tol, "tol")
+    a0 = _DEFAULT_STEP[rule] if step_size is None else check_positive_float(step_size, "step_size")
+    if K_star is None and tol is not None:
+        K_star = lqr.optimal_gain()
+    K_star = None if K_star is None else lqr.as_gain(K_star, "K_star").detach()
+    return a0, grad_tol, tol, K_star, max_iter
+
+
+def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, damping="diagonal", grad_tol=1e-8,
+        tol=None, K_star=None, max_iter=100, armijo=Armijo(), diagnostics=False):
+    """Run one rule from ``start`` in the parameters of ``policy`` (the full gain by default).
+
+    Stops when ``relative_gradient <= grad_tol`` or ``|K - K*|_F < tol``
+    (whichever is given and passes first), or after ``max_iter`` updates.
+
+    Parameters
+    ----------
+    lqr : LQR
+        The system.
+    start : array_like
+        The starting gain ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain,
+        else ``theta0`` (length ``p``); it must be gamma-stabilizing.
     rule : str
-        One of :data:`RULES`.
+        ``gradient``, ``natural``, ``gauss_newton``, ``newton``, ``newton_cg`` or ``newton_gn``
+        (module docstring).
+    policy : LinearPolicy, optional
+        The parametrization; :class:`FullGain` (state feedback) by default.
     line_search : {"armijo", "fixed"}
-        Armijo backtracking (stabilizing trial gains only) or a constant step.
+        Armijo backtracking on the cost-difference identity with stabilizing
+        trials only, or a constant step (the run stops if it leaves the set).
     step_size : float, optional
-        Initial Armijo step or the fixed step; :data:`DEFAULT_INITIAL_STEP` by default.
-    K_star : array_like, optional
-        The optimum, for ``|K - K*|_F``; computed with :meth:`LQR.optimal_gain`
-        when ``tol`` is given and ``K_star`` is not.
-    tol : float or None
-        Stop once ``|K - K*|_F < tol``.
-    grad_tol : float or None
-        Stop once ``|grad J|_2 < grad_tol``.
-    max_iter : int
-        Largest number of updates (0 returns the start only).
+        The first Armijo trial or the fixed step; per rule by default
+        (gradient 1e-2, natural 0.5, the others 1).
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
+    grad_tol : float or None
+        Tolerance on :func:`relative_gradient` (None: no gradient test).
+    tol : float or None
+        Tolerance on ``|K - K*|_F`` (None: no such test).
+    K_star : array_like, optional
+        The optimum for ``History.error``; computed by :meth:`LQR.optimal_gain` when ``tol`` is given.
+    max_iter : int
+        Largest number of updates (0 returns the start only).
     armijo : Armijo
         Line-search parameters.
     diagnostics : bool
-        Compute the exact Hessian's Lambda share and smallest eigenvalue at
-        every iterate, for every rule (not counted in ``time``).
+        Record the Hessian's Lambda share and smallest eigenvalue at every
+        iterate for every rule (Newton's are always recorded; not timed).
 
     Returns
     -------
@@ -502,52 +493,69 @@ def run(
     Raises
     ------
     NotStabilizingError
-        If ``K0`` is not gamma-stabilizing.
+        If the start is not gamma-stabilizing.
+    NoStabilizingGainError
+        If, moreover, a fixed mode of the class is not gamma-stable.
     LQRInputError
-        For an unknown rule, line search or damping, or a tolerance or
-        iteration count out of range.
+        For an unknown rule, line search or damping, or out-of-range tolerances.
 
     Examples
     --------
     Hewer's policy iteration is unit-step Gauss-Newton:
 
-    >>> from lqrlib import systems
-    >>> lqr = systems.pendulum()
-    >>> h = run(lqr, [[20.0, 10.0]], "gauss_newton",
-    ...         line_search="fixed", step_size=1.0, tol=1e-10)
-    >>> h.converged
-    True
+    >>> from lqrlib import run, systems
+    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton", line_search="fixed", step_size=1.0, tol=1e-10)
+    >>> h.converged, bool(h.error[-1] < 1e-10)
+    (True, True)
     """
-    K, a0, K_star, tol, grad_tol, max_iter = _check_run_inputs(
-        lqr, K0, rule, line_search, step_size, K_star, tol, grad_tol, max_iter, damping
-    )
-    rec = _Recorder(K_star)
-    elapsed, t0 = 0.0, time.perf_counter()
-    pt = lqr.at(K)
-    converged, reason = False, "max_iter reached"
+    a0, grad_tol, tol, K_star, max_iter = _check_run(
+        lqr, rule, policy, line_search, step_size, damping, grad_tol, tol, K_star, max_iter, armijo)
+    policy = FullGain(lqr.m, lqr.n) if policy is None else policy
+    t0, untimed = time.perf_counter(), 0.0
+    tp = _start(lqr, policy, start)
+    rec = {k: [] for k in ("thetas", "gains", "cost", "grad_norm", "relative_grad", "evaluations", "time", "error",
+                           "step", "shift", "negative_curvature", "lambda_share", "min_eig")}
+    evals, converged, reason, newton = 1, False, "max_iter reached", rule in ("newton", "newton_gn")
     for k in range(max_iter + 1):
-        elapsed += time.perf_counter() - t0
-        err, gnorm = rec.iterate(k, pt, elapsed)
-        stop = k == max_iter
+        J, g = float(tp.cost), tp.grad  # timed: every rule needs them
+        elapsed, u0 = time.perf_counter() - t0 - untimed, time.perf_counter()
+        err = math.nan if K_star is None else float(torch.linalg.matrix_norm(tp.K.detach() - K_star))
+        rel = relative_gradient(tp)
+        for key, val in zip(rec, (tp.theta.detach().cpu().numpy(), tp.K.detach().cpu().numpy(), J,
+                                  float(g.norm()), rel, evals, elapsed, err)):
+            rec[key].append(val)
+        if not (math.isfinite(J) and math.isfinite(rel)):
+            raise NotStabilizingError(f"non-finite cost or gradient at iteration {k}")
         if tol is not None and err < tol:
-            converged, reason, stop = True, f"|K - K*|_F < {tol:g}", True
-        elif grad_tol is not None and gnorm < grad_tol:
-            converged, reason, stop = True, f"|grad J| < {grad_tol:g}", True
-        if not stop:
-            t0 = time.perf_counter()
-            d = solve_direction(pt, rule, damping)
-            elapsed += time.perf_counter() - t0
-        # Diagnostics after the direction: Newton's Hessian is then cached and
-        # already timed; for other rules the extra Hessian is not timed.
-        rec.diagnostics(*(_hessian_diagnostics(pt) if diagnostics or rule == "newton" else (math.nan, math.nan)))
-        if stop:
+            converged, reason = True, f"|K - K*|_F < {tol:g}"
+        elif grad_tol is not None and rel <= grad_tol:
+            converged, reason = True, f"relative gradient <= {grad_tol:g}"
+        untimed += time.perf_counter() - u0
+        if not converged and k < max_iter:
+            d, shift, negative = _direction(tp, rule, damping)
+        u0 = time.perf_counter()  # diagnostics after the direction: Newton's Hessian is cached (and timed)
+        share, lam_min = _hessian_diagnostics(tp) if diagnostics or newton else (math.nan, math.nan)
+        rec["lambda_share"].append(share)
+        rec["min_eig"].append(lam_min)
+        untimed += time.perf_counter() - u0
+        if converged or k == max_iter:
             break
-        t0 = time.perf_counter()
-        a, new = _take_step(lqr, pt, d.D, line_search, a0, armijo)
-        if a is None:
-            elapsed += time.perf_counter() - t0
-            reason = new
-            break
-        rec.update(a, d)
-        pt = new
-    return rec.history(rule, line_search, damping, converged, reason)
+        best = None
+        if rule == "newton_gn":
+            d_gn = tp.gauss_newton_direction()
+            best, evals = _better_unit_step(lqr, tp, d, d_gn, armijo.c), evals + 2
+            d = d_gn if best is None else best[1]
+        if best is not None:
+            new, a = ThetaPoint(policy, best[2], tp.theta + d), 1.0
+        else:
+            new, a, used, failed = _step(lqr, tp, d, line_search, a0, armijo)
+            evals += used
+            if new is None:
+                reason = failed
+                break
+        rec["step"].append(a)
+        rec["shift"].append(shift)
+        rec["negative_curvature"].append(negative)
+        tp = new
+    return History(rule=rule, line_search=line_search, damping=damping if newton else "none",
+                   converged=converged, reason=reason, **{k: np.array(v) for k, v in rec.items()})

@@ -1,94 +1,41 @@
-"""Structured linear policies ``K = K(theta)``: sparsity patterns, static output feedback, linear maps.
+"""Linear policy classes ``vec(K) = L theta``: the full gain, sparsity patterns, static output feedback.
 
-Where the gain is restricted no Riccati equation gives the optimum, and policy
-optimization is the tool. A *linear policy class* is a linear map
-``vec(K) = L theta`` from ``p`` parameters to the ``m x n`` gain; lqrlib
-provides
+A class maps ``p`` parameters to the ``m x n`` gain. Everything in ``theta``
+is a pullback of the full-gain quantity at ``K(theta)`` (:meth:`lqrlib.LQR.at`),
+so no ``n^2 x n^2`` matrix is formed:
 
-* :class:`LinearPolicy`: any ``L`` (shape ``(m n, p)``, full column rank);
-* :class:`SparsityPattern`: the free entries of ``K`` given by a boolean mask
-  (decentralized control), ``theta`` = the free entries in ``vec`` order;
-* :class:`OutputFeedback`: ``u = -F y``, ``y = C x``, so ``K = F C`` and
-  ``theta = vec(F)``, ``L = C' kron I_m``.
+``grad_theta = L' vec(grad_K)``, ``H_theta = L' (2 Sigma kron G) L`` (Gauss-Newton),
+``Hess_theta = L' (H + gamma Lambda) L`` (exact), ``Hess_theta v = L' vec(Hess_K[K(v)])``.
 
-Everything in ``theta`` is a pullback of the full-gain quantity at
-``K(theta)`` (:meth:`lqrlib.LQR.at`), so the cost is that of the structured
-``O(m^2 n^3)`` path and, with the default structured backend, no ``n^2 x n^2``
-matrix is formed:
+In ``theta`` every gradient and direction is a vector of length ``p``; the
+full gain (:class:`FullGain`, ``theta = vec(K)``) is the identity map, so
+:func:`lqrlib.run` treats state feedback and structured gains alike. For
+output feedback the unit Gauss-Newton step is the classical output-feedback
+iteration (Levine and Athans 1970; ``book/baselines.py`` checks it against
+scipy's Lyapunov solves), with ``E = G F C - gamma B'PA``:
+``F - G^{-1} E Sigma C' (C Sigma C')^{-1} = gamma G^{-1} B'PA Sigma C' (C Sigma C')^{-1}``.
 
-``grad_theta = L' grad_K``, ``H_theta = L' (2 Sigma kron G) L`` (Gauss-Newton),
-``Hess_theta = L' (H + gamma Lambda) L`` (exact), ``Hess_theta v = L' Hess_K (L v)``.
-
-For output feedback the Gauss-Newton matrix is ``2 (C Sigma C') kron G``, and
-the unit Gauss-Newton step is the classical output-feedback iteration
-(:func:`classical_update`): with ``E = R K - gamma B'P Acl = G F C - gamma B'PA``,
-
-``F - G^{-1} E Sigma C' (C Sigma C')^{-1} = gamma G^{-1} B'PA Sigma C' (C Sigma C')^{-1}``,
-
-the way unit-step Gauss-Newton is Hewer's policy iteration for state feedback.
-
-The optimizers (:func:`run`: gradient, Gauss-Newton, exact Newton with
-damping, Newton-CG, and ``newton_gn``, the better of the unit Newton and
-Gauss-Newton steps) and the baselines (:func:`classical_iteration`, coupled
-Lyapunov equations solved by scipy; :func:`minimize`, ``scipy.optimize.minimize``
-BFGS / trust-ncg / Newton-CG on lqrlib's cost, gradient and Hessian-vector
-products) all run in ``theta``, stop on the scale-free
-:func:`relative_gradient`, and return a :class:`PolicyHistory`. Line searches
-decide on the cost-difference identity (:meth:`lqrlib.PolicyPoint.cost_difference`);
-scipy's compare two rounded costs, which is why BFGS can stop with "precision
-loss" before a tight tolerance.
+Argument order, here as everywhere in lqrlib: the system first, then the
+point (``lqr.at(K)``, ``policy.at(lqr, theta)``, ``run(lqr, start, rule)``).
 """
 
 from __future__ import annotations
 
-import math
-import time
-from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-import scipy.linalg
 import torch
 
-from ._validation import (
-    as_tensor,
-    check_finite,
-    check_positive_float,
-    check_positive_int,
-)
-from .errors import (
-    LQRInputError,
-    NoStabilizingGainError,
-    NotStabilizingError,
-    not_stabilizing_message,
-)
+from ._validation import as_tensor, check_finite, check_positive_int
+from .errors import LQRInputError, NoStabilizingGainError
 from .linalg import unvec, vec
 from .lqr import LQR
-from .optimizers import Armijo, armijo_step, damped_solve, truncated_cg
 
-__all__ = [
-    "POLICY_RULES",
-    "LinearPolicy",
-    "OutputFeedback",
-    "PolicyAt",
-    "PolicyHistory",
-    "SparsityPattern",
-    "check_stabilizable",
-    "classical_iteration",
-    "classical_update",
-    "fixed_modes",
-    "relative_gradient",
-    "run",
-]
-
-#: Rules of :func:`run`: directions added to theta, ``theta_next = theta + a d``.
-POLICY_RULES = ("gradient", "gauss_newton", "newton", "newton_cg", "newton_gn")
+__all__ = ["FullGain", "LinearPolicy", "OutputFeedback", "SparsityPattern"]
 
 
-def _check_lqr(lqr):
-    if not isinstance(lqr, LQR):
-        raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
-    return lqr
+def _sym(X):
+    return (X + X.mT) / 2
 
 
 class LinearPolicy:
@@ -97,16 +44,27 @@ class LinearPolicy:
     Parameters
     ----------
     L : array_like, shape (m*n, p)
-        The map from parameters to ``vec(K)`` (columns of ``K`` stacked),
-        of full column rank ``p >= 1``.
-    m, n : int
-        Shape of the gain ``K`` (inputs, states).
+        The map from parameters to ``vec(K)`` (columns of ``K`` stacked), of
+        full column rank ``p >= 1``.
+    m : int
+        Number of inputs (rows of ``K``).
+    n : int
+        Number of states (columns of ``K``).
 
     Raises
     ------
     LQRInputError
-        If ``L`` is not finite, not of shape ``(m*n, p)``, or rank deficient
-        (two parameter vectors would give the same gain).
+        If ``L`` is not finite, not of shape ``(m*n, p)``, or rank deficient.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import LinearPolicy, systems
+    >>> lqr = systems.pendulum()
+    >>> pol = LinearPolicy([[1.0], [0.5]], 1, 2)  # K = theta [1, 0.5]
+    >>> pt = pol.at(lqr, torch.tensor([20.0], dtype=torch.float64))
+    >>> pt.K.tolist(), tuple(pt.grad.shape)
+    ([[20.0, 10.0]], (1,))
     """
 
     def __init__(self, L, m, n):
@@ -114,30 +72,27 @@ class LinearPolicy:
         self.n = check_positive_int(n, "n")
         L = as_tensor(L, "L", torch.float64, torch.device("cpu"))
         if L.dim() != 2 or L.shape[0] != self.m * self.n or L.shape[1] < 1:
-            raise LQRInputError(
-                f"L must have shape ({self.m * self.n}, p) with p >= 1 (m*n rows), got {tuple(L.shape)}"
-            )
+            raise LQRInputError(f"L must have shape ({self.m * self.n}, p) with p >= 1, got {tuple(L.shape)}")
         check_finite(L, "L")
         if int(torch.linalg.matrix_rank(L)) < L.shape[1]:
             raise LQRInputError("L must have full column rank: two parameter vectors give the same gain")
-        self._L = L
-        self.p = L.shape[1]
+        self._L, self.p = L, L.shape[1]
 
     def __repr__(self):
         return f"{type(self).__name__}(m={self.m}, n={self.n}, p={self.p})"
 
-    # -- the linear map and its adjoint (subclasses override for speed) ------
+    # -- the map and its adjoint (subclasses override for speed) --------------
 
     def L(self, dtype=torch.float64, device=None):
         """The ``(m n, p)`` matrix of the map ``theta -> vec(K)``."""
         return self._L.to(dtype=dtype, device=device)
 
     def gain(self, theta):
-        """``K(theta)``, an ``(m, n)`` tensor (or ``(..., m, n)`` for a batch ``(..., p)``)."""
+        """``K(theta)``, ``(m, n)`` (or ``(..., m, n)`` for a batch ``(..., p)``)."""
         return unvec(theta @ self.L(theta.dtype, theta.device).mT, self.m, self.n)
 
     def pullback(self, X):
-        """The adjoint ``L'`` applied to an ``(..., m, n)`` matrix: ``L' vec(X)``, shape ``(..., p)``."""
+        """The adjoint applied to ``(..., m, n)`` matrices: ``L' vec(X)``, shape ``(..., p)``."""
         return vec(X) @ self.L(X.dtype, X.device)
 
     def pullback_matrix(self, H):
@@ -148,23 +103,22 @@ class LinearPolicy:
     def project(self, K):
         """The least-squares parameters of a gain: ``theta`` minimizing ``|K(theta) - K|_F``."""
         K = torch.as_tensor(K, dtype=torch.float64)
-        L = self.L(K.dtype, K.device)
-        return torch.linalg.lstsq(L, vec(K).unsqueeze(-1)).solution.squeeze(-1)
+        return torch.linalg.lstsq(self.L(K.dtype, K.device), vec(K).unsqueeze(-1)).solution.squeeze(-1)
 
-    # -- evaluation ----------------------------------------------------------
+    # -- evaluation ------------------------------------------------------------
 
     def check(self, lqr):
-        """Raise :class:`LQRInputError` unless the class fits ``lqr`` (gain shape ``(m, n)``)."""
-        _check_lqr(lqr)
+        """Raise :class:`LQRInputError` unless ``lqr`` is an LQR whose gains are ``(m, n)``."""
+        if not isinstance(lqr, LQR):
+            raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
         if (lqr.m, lqr.n) != (self.m, self.n):
             raise LQRInputError(
-                f"the policy class makes ({self.m}, {self.n}) gains but the system needs "
-                f"(m, n) = ({lqr.m}, {lqr.n})"
+                f"the policy class makes ({self.m}, {self.n}) gains but the system needs (m, n) = ({lqr.m}, {lqr.n})"
             )
         return lqr
 
     def theta(self, theta, lqr, name="theta"):
-        """``theta`` as a float tensor of length ``p`` in the system's dtype (validated)."""
+        """``theta`` as a validated vector of length ``p`` in the system's dtype."""
         t = as_tensor(theta, name, lqr.dtype, lqr.device)
         if t.dim() != 1 or t.shape[0] != self.p:
             raise LQRInputError(f"{name} must be a vector of length p = {self.p}, got shape {tuple(t.shape)}")
@@ -172,16 +126,85 @@ class LinearPolicy:
         return t
 
     def at(self, lqr, theta):
-        """Everything at ``K(theta)`` in ``theta`` coordinates: a :class:`PolicyAt`.
+        """Everything at ``K(theta)`` in ``theta`` coordinates (a :class:`ThetaPoint`).
 
         Raises
         ------
         NotStabilizingError
             If ``K(theta)`` is not gamma-stabilizing.
         """
-        self.check(lqr)
-        t = self.theta(theta, lqr)
-        return PolicyAt(self, lqr.at(self.gain(t)), t)
+        t = self.theta(theta, self.check(lqr))
+        return ThetaPoint(self, lqr.at(self.gain(t)), t)
+
+    # -- direction fast paths (subclasses override) ----------------------------
+
+    def _gauss_newton(self, pt):
+        return self.pullback_matrix(2 * torch.kron(pt.Sigma, pt.G))
+
+    def _gauss_newton_direction(self, tp):
+        return -torch.linalg.solve(tp.gauss_newton, tp.grad)
+
+    def _natural_direction(self, tp):
+        pt = tp.point
+        fisher = self.pullback_matrix(2 * torch.kron(pt.Sigma, torch.eye(self.m, dtype=pt.Sigma.dtype)))
+        return -torch.linalg.solve(fisher, tp.grad)
+
+
+class FullGain(LinearPolicy):
+    """Every gain: ``theta = vec(K)`` (the identity map, state feedback).
+
+    Its pullbacks are identities and its directions the closed forms
+    ``-2 E`` (natural) and ``-G^{-1} E`` (Gauss-Newton); no ``mn x mn`` matrix
+    is formed but by Newton.
+
+    Parameters
+    ----------
+    m : int
+        Number of inputs.
+    n : int
+        Number of states.
+
+    Examples
+    --------
+    >>> from lqrlib import FullGain, systems
+    >>> lqr = systems.pendulum()
+    >>> pt = FullGain(1, 2).at(lqr, [20.0, 10.0])
+    >>> bool((pt.grad == lqr.grad([[20.0, 10.0]]).reshape(-1)).all())
+    True
+    """
+
+    def __init__(self, m, n):
+        self.m, self.n = check_positive_int(m, "m"), check_positive_int(n, "n")
+        self.p = self.m * self.n
+
+    def L(self, dtype=torch.float64, device=None):
+        return torch.eye(self.p, dtype=dtype, device=device)
+
+    def gain(self, theta):
+        return unvec(theta, self.m, self.n)
+
+    def pullback(self, X):
+        return vec(X)
+
+    def pullback_matrix(self, H):
+        return H
+
+    def project(self, K):
+        return vec(torch.as_tensor(K, dtype=torch.float64))
+
+    def theta(self, theta, lqr, name="theta"):
+        """``vec(K)`` of an ``(m, n)`` gain or a vector of length ``m n``, validated."""
+        return vec(lqr.as_gain(theta, name))
+
+    def _gauss_newton(self, pt):
+        return pt.gauss_newton
+
+    def _gauss_newton_direction(self, tp):
+        # (2 Sigma kron G)^{-1} vec(2 E Sigma) = vec(G^{-1} E): no mn x mn solve
+        return -vec(torch.linalg.solve(tp.point.G, tp.point.E))
+
+    def _natural_direction(self, tp):
+        return -2 * vec(tp.point.E)
 
 
 class SparsityPattern(LinearPolicy):
@@ -193,6 +216,14 @@ class SparsityPattern(LinearPolicy):
     ----------
     mask : array_like of bool, shape (m, n)
         Which entries of ``K`` are free; at least one.
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import SparsityPattern
+    >>> pol = SparsityPattern([[True, False], [True, True]])
+    >>> pol.gain(torch.tensor([1.0, 2.0, 3.0])).tolist()
+    [[1.0, 0.0], [2.0, 3.0]]
     """
 
     def __init__(self, mask):
@@ -214,8 +245,7 @@ class SparsityPattern(LinearPolicy):
 
     def gain(self, theta):
         out = theta.new_zeros(*theta.shape[:-1], self.m * self.n)
-        out = out.index_copy(-1, self.index.to(theta.device), theta)
-        return unvec(out, self.m, self.n)
+        return unvec(out.index_copy(-1, self.index.to(theta.device), theta), self.m, self.n)
 
     def pullback(self, X):
         return vec(X)[..., self.index.to(X.device)]
@@ -237,6 +267,14 @@ class OutputFeedback(LinearPolicy):
         Output matrix, of full row rank ``q`` (else two ``F`` give one gain).
     m : int
         Number of inputs (``F`` is ``m x q``).
+
+    Examples
+    --------
+    >>> import torch
+    >>> from lqrlib import OutputFeedback
+    >>> pol = OutputFeedback([[1.0, 0.0]], m=1)  # y = x_1
+    >>> pol.gain(torch.tensor([2.0], dtype=torch.float64)).tolist()
+    [[2.0, 0.0]]
     """
 
     def __init__(self, C, m):
@@ -261,18 +299,25 @@ class OutputFeedback(LinearPolicy):
     def pullback(self, X):
         return vec(X @ self.C.to(X.dtype).mT)
 
+    def _gauss_newton(self, pt):
+        C = self.C.to(pt.Sigma.dtype)
+        return 2 * torch.kron(C @ pt.Sigma @ C.mT, pt.G)
 
-@dataclass
-class PolicyAt:
+    def _gauss_newton_direction(self, tp):
+        pt = tp.point
+        C = self.C.to(pt.Sigma.dtype)
+        X = torch.linalg.solve(pt.G, pt.E @ pt.Sigma @ C.mT)
+        return -vec(torch.linalg.solve(C @ pt.Sigma @ C.mT, X.mT).mT)
+
+
+class ThetaPoint:
     """A policy class at ``theta``: cost, gradient and curvature in ``theta``, pulled back from ``K(theta)``.
 
-    Built by :meth:`LinearPolicy.at`. ``point`` is the full-gain
-    :class:`lqrlib.PolicyPoint` at ``K(theta)``.
+    Built by :meth:`LinearPolicy.at`; ``point`` is the :class:`lqrlib.PolicyPoint` at ``K(theta)``.
     """
 
-    policy: LinearPolicy
-    point: object
-    theta: torch.Tensor
+    def __init__(self, policy, point, theta):
+        self.policy, self.point, self.theta = policy, point, theta
 
     @property
     def K(self):
@@ -286,69 +331,43 @@ class PolicyAt:
 
     @cached_property
     def grad(self):
-        """``L' grad_K J``, length ``p``."""
-        pt = self.point
-        return self.policy.pullback(unvec(pt.grad, pt.lqr.m, pt.lqr.n))
+        """``L' vec(grad_K J)``, length ``p``."""
+        return self.policy.pullback(self.point.grad)
 
     @cached_property
     def gauss_newton(self):
-        """``L' (2 Sigma kron G) L``, ``p x p`` (positive definite when ``Sigma > 0``).
-
-        For output feedback, ``2 (C Sigma C') kron G`` without forming the ``mn x mn`` matrix.
-        """
-        pt, pol = self.point, self.policy
-        if isinstance(pol, OutputFeedback):
-            C = pol.C.to(pt.Sigma.dtype)
-            return 2 * torch.kron(C @ pt.Sigma @ C.mT, pt.G)
-        return pol.pullback_matrix(2 * torch.kron(pt.Sigma, pt.G))
+        """``L' (2 Sigma kron G) L``, ``p x p``."""
+        return self.policy._gauss_newton(self.point)
 
     @cached_property
     def hessian(self):
         """The exact Hessian ``L' (H + gamma Lambda) L``, ``p x p``, symmetrized."""
-        Hs = self.policy.pullback_matrix(self.point.hessian)
-        return (Hs + Hs.mT) / 2
+        return _sym(self.policy.pullback_matrix(self.point.hessian))
 
     def hvp(self, v):
-        """Exact Hessian in ``theta`` times ``v`` (``(..., p)``): ``L' Hess_K (L v)``, two Stein solves per vector."""
+        """Exact Hessian in ``theta`` times ``v`` (``(..., p)``): ``L' vec(Hess_K[K(v)])``."""
         return self.policy.pullback(self.point.hvp(self.policy.gain(v)))
 
     def gauss_newton_direction(self):
-        """``-H_theta^{-1} grad_theta`` (a descent direction in theta).
+        """``-H_theta^{-1} grad_theta`` (for output feedback, the classical step minus ``theta``)."""
+        return self.policy._gauss_newton_direction(self)
 
-        For output feedback, ``vec(-G^{-1} E Sigma C' (C Sigma C')^{-1})``.
-        """
-        pt, pol = self.point, self.policy
-        if isinstance(pol, OutputFeedback):
-            C = pol.C.to(pt.Sigma.dtype)
-            S = C @ pt.Sigma @ C.mT
-            X = torch.linalg.solve(pt.G, pt.E @ pt.Sigma @ C.mT)
-            return -vec(torch.linalg.solve(S, X.mT).mT)
-        return -torch.linalg.solve(self.gauss_newton, self.grad)
+    def natural_direction(self):
+        """``-(L' (Sigma kron I) L)^{-1} grad_theta / 2`` (``-2 vec(E)`` for the full gain)."""
+        return self.policy._natural_direction(self)
 
     def cost_difference(self, other):
         """``J(K(other.theta)) - J(K(theta))`` by the performance-difference identity."""
         return self.point.cost_difference(other.point)
 
 
-# ---------------------------------------------------------------------------
-# stabilizability of a class
-# ---------------------------------------------------------------------------
-
-
-def fixed_modes(lqr, policy, draws=3, seed=0, rtol=1e-8):
+def _fixed_modes(lqr, policy, draws=3, seed=0, rtol=1e-8):
     """Eigenvalues of ``A`` that no gain of the class moves (structural fixed modes).
 
-    An eigenvalue ``lambda`` of ``A`` is *fixed* when ``A - B K(theta) - lambda I``
-    stays singular for every ``theta``; tested on ``draws`` random parameter
-    vectors (a fixed mode stays for all of them; a movable one leaves almost
-    surely). For output feedback these are the modes that are uncontrollable
-    from ``B`` or unobservable from ``C``; for a pattern, the decentralized
-    fixed modes of Wang and Davison (1973).
-
-    Returns
-    -------
-    numpy.ndarray of complex
-        The fixed eigenvalues (possibly empty).
+    ``lambda`` is fixed when ``A - B K(theta) - lambda I`` stays singular on
+    ``draws`` random ``theta`` (a movable mode leaves almost surely): for
+    output feedback the modes uncontrollable from ``B`` or unobservable from
+    ``C``; for a pattern, the decentralized fixed modes of Wang and Davison (1973).
     """
     policy.check(lqr)
     A = lqr.A.detach().cpu().to(torch.float64).numpy()
@@ -366,13 +385,9 @@ def fixed_modes(lqr, policy, draws=3, seed=0, rtol=1e-8):
     return lam[fixed]
 
 
-def check_stabilizable(lqr, policy):
-    """Raise :class:`NoStabilizingGainError` if a fixed mode of the class is not gamma-stable.
-
-    A necessary condition only: static structured stabilization is hard in
-    general, and a class can fail to stabilize without a fixed mode.
-    """
-    lam = fixed_modes(lqr, policy)
+def _check_stabilizable(lqr, policy):
+    """Raise :class:`NoStabilizingGainError` if a fixed mode of the class is not gamma-stable (necessary only)."""
+    lam = _fixed_modes(lqr, policy)
     bad = lam[np.sqrt(lqr.gamma) * np.abs(lam) >= 1]
     if bad.size:
         raise NoStabilizingGainError(
@@ -381,339 +396,3 @@ def check_stabilizable(lqr, policy):
             "have sqrt(gamma) |lambda| >= 1"
         )
     return lqr
-
-
-# ---------------------------------------------------------------------------
-# the classical output-feedback iteration (independent of lqrlib's solvers)
-# ---------------------------------------------------------------------------
-
-
-def _np(x):
-    return x.detach().cpu().to(torch.float64).numpy()
-
-
-def classical_update(lqr, C, F):
-    """One classical output-feedback step, from coupled Lyapunov equations solved by scipy.
-
-    Levine and Athans (1970), Anderson and Moore (1971), Moerder and Calise
-    (1985), discounted discrete-time form: with ``Acl = A - B F C``,
-
-    ``P = Q + C'F'RFC + gamma Acl' P Acl``, ``Sigma = Sigma_eff + gamma Acl Sigma Acl'``,
-
-    ``F+ = gamma (R + gamma B'PB)^{-1} B'PA Sigma C' (C Sigma C')^{-1}``,
-
-    the stationarity condition ``E Sigma C' = 0`` solved for ``F`` with ``P`` and
-    ``Sigma`` frozen. Uses ``scipy.linalg.solve_discrete_lyapunov``, none of
-    lqrlib's solvers, so it checks :class:`OutputFeedback` independently.
-
-    Returns
-    -------
-    numpy.ndarray, shape (m, q)
-
-    Raises
-    ------
-    NotStabilizingError
-        If ``F C`` is not gamma-stabilizing.
-    """
-    _check_lqr(lqr)
-    A, B, Q, R = (_np(x) for x in (lqr.A, lqr.B, lqr.Q, lqr.R))
-    g = lqr.gamma
-    S_eff = _np(lqr.Sigma0) + g / (1 - g) * _np(lqr.Sigma_w)
-    C, F = np.asarray(C, dtype=float), np.asarray(F, dtype=float)
-    if C.ndim != 2 or C.shape[1] != A.shape[0] or F.shape != (B.shape[1], C.shape[0]):
-        raise LQRInputError(
-            f"C must be (q, {A.shape[0]}) and F ({B.shape[1]}, q), got C {C.shape} and F {F.shape}"
-        )
-    K = F @ C
-    if not lqr.is_stabilizing(K):
-        raise NotStabilizingError(not_stabilizing_message("F C", lqr.discounted_radius(K)))
-    Acl = np.sqrt(g) * (A - B @ K)
-    P = scipy.linalg.solve_discrete_lyapunov(Acl.T, Q + K.T @ R @ K)
-    Sigma = scipy.linalg.solve_discrete_lyapunov(Acl, S_eff)
-    G = R + g * B.T @ P @ B
-    X = np.linalg.solve(G, g * B.T @ P @ A @ Sigma @ C.T)
-    return np.linalg.solve(C @ Sigma @ C.T, X.T).T
-
-
-# ---------------------------------------------------------------------------
-# optimizers in theta
-# ---------------------------------------------------------------------------
-
-
-@dataclass
-class PolicyHistory:
-    """What one optimizer run in ``theta`` did (index 0 is the start).
-
-    ``grad_norm`` is ``|grad_theta J|_2`` and ``relative_grad`` the stopping
-    measure of :func:`relative_gradient`; ``evaluations[k]`` counts the
-    closed-loop evaluations (each one a pair of Stein solves for ``P`` and
-    ``Sigma``, or one cost-and-gradient call of scipy) up to iterate ``k``;
-    ``hvps[k]`` the Hessian-vector products; ``time[k]`` the wall time.
-    """
-
-    rule: str
-    thetas: np.ndarray
-    cost: np.ndarray
-    grad_norm: np.ndarray
-    step: np.ndarray
-    evaluations: np.ndarray
-    time: np.ndarray
-    converged: bool
-    reason: str
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def iterations(self):
-        """Number of updates taken."""
-        return len(self.cost) - 1
-
-    @property
-    def theta(self):
-        """The final parameters."""
-        return self.thetas[-1]
-
-    @property
-    def relative_grad(self):
-        """``|grad(theta_k)| max(|theta_k|, 1) / J(theta_k)`` (see :func:`relative_gradient`)."""
-        scale = np.maximum(np.linalg.norm(self.thetas, axis=-1), 1.0)
-        return self.grad_norm * scale / np.abs(self.cost)
-
-    def __repr__(self):
-        return (
-            f"PolicyHistory(rule={self.rule!r}, iterations={self.iterations}, converged={self.converged}, "
-            f"reason={self.reason!r}, cost={self.cost[-1]:.10g}, relative grad={self.relative_grad[-1]:.2g})"
-        )
-
-
-def _better_unit_step(lqr, policy, pt, d_newton, d_gn, c):
-    """Of the unit Newton and Gauss-Newton steps, the one with the lower cost that passes Armijo.
-
-    Returns ``(d, None)`` with the Gauss-Newton direction (for a line search)
-    when neither unit step is stabilizing and sufficiently decreasing, else
-    ``(d, (name, point))``. Decided on the cost-difference identity.
-    """
-    best = None
-    for name, d in (("newton", d_newton), ("gauss_newton", d_gn)):
-        slope = float(pt.grad @ d)
-        new = _at_or_none(policy, lqr, pt.theta + d) if slope < 0 else None
-        if new is None:
-            continue
-        diff = float(pt.cost_difference(new))
-        if diff <= c * slope and (best is None or diff < best[0]):
-            best = (diff, d, name, new)
-    if best is None:
-        return d_gn, None
-    return best[1], (best[2], best[3])
-
-
-def _at_or_none(policy, lqr, theta):
-    try:
-        return policy.at(lqr, theta)
-    except NotStabilizingError:
-        return None
-
-
-def _start(lqr, policy, theta0):
-    policy.check(lqr)
-    t = policy.theta(theta0, lqr, "theta0")
-    try:
-        return policy.at(lqr, t)
-    except NotStabilizingError as err:
-        check_stabilizable(lqr, policy)  # says so if no gain of the class can stabilize
-        raise NotStabilizingError(f"theta0 is not gamma-stabilizing: {err}") from None
-
-
-def relative_gradient(pt):
-    """The scale-free stationarity measure ``|grad_theta J| max(|theta|, 1) / J`` (Dennis and Schnabel 1983, Sec. 7.2).
-
-    The change of ``J`` relative to ``J`` per relative change of ``theta``: invariant
-    under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and independent of
-    where a run started (a start near the edge of the stabilizing set has an
-    enormous gradient, so a test relative to it would be loose there).
-    """
-    return float(pt.grad.norm()) * max(float(pt.theta.norm()), 1.0) / abs(float(pt.cost))
-
-
-def _check_common(grad_tol, max_iter):
-    return check_positive_float(grad_tol, "grad_tol"), check_positive_int(max_iter, "max_iter", minimum=0)
-
-
-def _record(rec, pt, evals, t0):
-    """Append the iterate at ``pt`` to ``rec``: theta, cost, |grad|, evaluations so far, time since ``t0``."""
-    rec["theta"].append(pt.theta.detach().cpu().numpy())
-    rec["cost"].append(float(pt.cost))
-    rec["grad"].append(float(pt.grad.norm()))
-    rec["evals"].append(evals)
-    rec["time"].append(time.perf_counter() - t0)
-
-
-def _line_step(lqr, policy, pt, d, line_search, first, armijo):
-    """One step of :func:`run` from ``pt`` along ``d``, trying ``first`` first.
-
-    Returns ``(new, a, evaluations, reason)``: the new :class:`PolicyAt` and
-    its step, or ``(None, None, evaluations, reason)`` when the step failed.
-    """
-    D = policy.gain(d)  # K(theta + a d) = K + a K(d): the class is linear
-    if line_search == "fixed":
-        new = _at_or_none(policy, lqr, pt.theta + first * d)
-        if new is None:
-            return None, None, 1, "fixed step left the gamma-stabilizing set"
-        return new, first, 1, None
-    a, new_pt = armijo_step(lqr, pt.point, D, first, armijo)
-    if a is None:
-        return None, None, armijo.tries, "line search found no acceptable step"
-    evals = 1 + round(math.log(a / first) / math.log(armijo.shrink))
-    return PolicyAt(policy, new_pt, pt.theta + a * d), a, evals, None
-
-
-def run(lqr, policy, theta0, rule, line_search="armijo", step_size=1.0, grad_tol=1e-8, max_iter=100,
-        damping="diagonal", armijo=None):
-    """Run one rule in ``theta`` from ``theta0`` until ``|grad| max(|theta|, 1) / J <= grad_tol``.
-
-    Parameters
-    ----------
-    lqr : LQR
-    policy : LinearPolicy
-    theta0 : array_like, shape (p,)
-        Start; ``K(theta0)`` must be gamma-stabilizing.
-    rule : {"gradient", "gauss_newton", "newton", "newton_cg", "newton_gn"}
-        Direction ``d`` (added: ``theta + a d``): ``-grad``; ``-H_theta^{-1} grad``
-        (Gauss-Newton, for output feedback the classical iteration at unit step);
-        ``-(Hess_theta + delta I)^{-1} grad`` with ``delta`` from
-        :func:`lqrlib.optimizers.damped_solve` (an indefinite Hessian is damped
-        until positive definite); truncated CG on ``Hess_theta d = -grad``
-        with Hessian-vector products only; ``newton_gn``: both unit steps,
-        damped Newton and Gauss-Newton, are tried and the one with the lower
-        cost that passes Armijo is taken (Gauss-Newton with Armijo
-        backtracking if neither does): Gauss-Newton's global progress far from
-        a minimum, Newton's quadratic rate near it, for two closed-loop
-        evaluations per iteration (``line_search`` is used only for the fallback).
-    line_search : {"armijo", "fixed"}
-        Armijo backtracking on the cost-difference identity with the
-        stabilizing guard (:func:`lqrlib.optimizers.armijo_step`), or a fixed
-        step (the run stops if it leaves the stabilizing set).
-    step_size : float
-        Initial Armijo step, or the fixed step. For ``gradient`` with Armijo the
-        first trial is ``2 x`` the last accepted step (starting at ``step_size``).
-    grad_tol : float
-        Tolerance on the relative gradient :func:`relative_gradient`.
-    max_iter : int
-        Largest number of updates.
-    damping : {"diagonal", "eigen", "none"}
-        Newton's rule for an indefinite Hessian.
-    armijo : lqrlib.optimizers.Armijo, optional
-        Line-search parameters (the defaults of :class:`~lqrlib.optimizers.Armijo`).
-
-    Returns
-    -------
-    PolicyHistory
-
-    Raises
-    ------
-    NoStabilizingGainError
-        If ``K(theta0)`` is not gamma-stabilizing and the class has an unstable
-        fixed mode (no ``theta`` can stabilize, see :func:`check_stabilizable`).
-    NotStabilizingError
-        If ``K(theta0)`` is not gamma-stabilizing otherwise.
-    LQRInputError
-        For an unknown rule or line search, or out-of-range tolerances.
-    """
-    if rule not in POLICY_RULES:
-        raise LQRInputError(f"rule must be one of {POLICY_RULES}, got {rule!r}")
-    if line_search not in ("armijo", "fixed"):
-        raise LQRInputError(f"line_search must be 'armijo' or 'fixed', got {line_search!r}")
-    a0 = check_positive_float(step_size, "step_size")
-    grad_tol, max_iter = _check_common(grad_tol, max_iter)
-    armijo = Armijo() if armijo is None else armijo
-    t0 = time.perf_counter()
-    pt = _start(lqr, policy, theta0)
-    rec = {"theta": [], "cost": [], "grad": [], "step": [], "evals": [], "time": []}
-    evals, hvps, deltas, picks = 1, 0, [], []
-    converged, reason, last = False, "max_iter reached", a0
-    for k in range(max_iter + 1):
-        _record(rec, pt, evals, t0)
-        if relative_gradient(pt) <= grad_tol:
-            converged, reason = True, f"relative gradient <= {grad_tol:g}"
-            break
-        if k == max_iter:
-            break
-        if rule == "gradient":
-            d = -pt.grad
-        elif rule == "gauss_newton":
-            d = pt.gauss_newton_direction()
-        elif rule == "newton":
-            d, delta = damped_solve(pt.hessian, pt.grad, damping)
-            deltas.append(delta)
-        elif rule == "newton_cg":
-            d, used, _ = truncated_cg(pt.hvp, pt.grad, 2 * policy.p)
-            hvps += used
-        else:
-            d, delta = damped_solve(pt.hessian, pt.grad, damping)
-            deltas.append(delta)
-            d, chosen = _better_unit_step(lqr, policy, pt, d, pt.gauss_newton_direction(), armijo.c)
-            evals += 2
-            picks.append(chosen is not None and chosen[0] == "newton")
-            if chosen is not None:
-                rec["step"].append(1.0)
-                pt = chosen[1]
-                continue
-        first = 2 * last if rule == "gradient" and line_search == "armijo" else a0
-        new, a, used, failed = _line_step(lqr, policy, pt, d, line_search, first, armijo)
-        evals += used
-        if new is None:
-            reason = failed
-            break
-        last = a  # (read only by Armijo's next first trial)
-        rec["step"].append(a)
-        pt = new
-    n = len(rec["cost"])
-    return PolicyHistory(
-        rule=rule, thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]), grad_norm=np.array(rec["grad"]),
-        step=np.array(rec["step"] + [math.nan] * (n - len(rec["step"]))), evaluations=np.array(rec["evals"]),
-        time=np.array(rec["time"]), converged=converged, reason=reason,
-        extra={"hvps": hvps, "damping": np.array(deltas), "line_search": line_search,
-               "newton_picked": np.array(picks, dtype=bool)},
-    )
-
-
-def classical_iteration(lqr, policy, theta0, grad_tol=1e-8, max_iter=100):
-    """The classical output-feedback iteration ``F+ = classical_update(F)`` (unit step), in ``theta = vec(F)``.
-
-    Each step solves two Lyapunov equations with scipy (:func:`classical_update`);
-    the gradient used for the stopping test comes from lqrlib at the new point.
-    No line search: the fixed-point form of Levine-Athans / Anderson-Moore
-    (Moerder and Calise add a step length; that is Gauss-Newton with Armijo,
-    ``run(..., "gauss_newton")``).
-
-    Raises
-    ------
-    LQRInputError
-        If ``policy`` is not an :class:`OutputFeedback`.
-    """
-    if not isinstance(policy, OutputFeedback):
-        raise LQRInputError(f"the classical iteration needs an OutputFeedback policy, got {type(policy).__name__}")
-    grad_tol, max_iter = _check_common(grad_tol, max_iter)
-    t0 = time.perf_counter()
-    pt = _start(lqr, policy, theta0)
-    C = policy.C.numpy()
-    rec = {"theta": [], "cost": [], "grad": [], "evals": [], "time": []}
-    converged, reason = False, "max_iter reached"
-    for k in range(max_iter + 1):
-        _record(rec, pt, k + 1, t0)
-        if relative_gradient(pt) <= grad_tol:
-            converged, reason = True, f"relative gradient <= {grad_tol:g}"
-            break
-        if k == max_iter:
-            break
-        F = classical_update(lqr, C, _np(policy.feedback(pt.theta)))
-        new = _at_or_none(policy, lqr, vec(torch.as_tensor(F, dtype=lqr.dtype, device=lqr.device)))
-        if new is None:
-            reason = "the update left the gamma-stabilizing set"
-            break
-        pt = new
-    n = len(rec["cost"])
-    return PolicyHistory(
-        rule="classical", thetas=np.array(rec["theta"]), cost=np.array(rec["cost"]),
-        grad_norm=np.array(rec["grad"]), step=np.r_[np.ones(n - 1), math.nan], evaluations=np.array(rec["evals"]),
-        time=np.array(rec["time"]), converged=converged, reason=reason,
-    )

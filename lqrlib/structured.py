@@ -91,8 +91,8 @@ def residual(R, B, P, Acl, K, gamma):
 
 
 def gradient(E, Sigma):
-    """Eq 16: ``grad J = vec(2 E Sigma)``."""
-    return vec(2 * E @ Sigma)
+    """Eq 16: ``grad J = 2 E Sigma``, an m x n matrix."""
+    return 2 * E @ Sigma
 
 
 def gauss_newton(Sigma, G):

@@ -146,7 +146,7 @@ class LinearPolicy:
 
     def _natural_direction(self, tp):
         pt = tp.point
-        fisher = self.pullback_matrix(2 * torch.kron(pt.Sigma, torch.eye(self.m, dtype=pt.Sigma.dtype)))
+        fisher = self.pullback_matrix(torch.kron(pt.Sigma, torch.eye(self.m, dtype=pt.Sigma.dtype)))
         return -torch.linalg.solve(fisher, tp.grad)
 
 
@@ -353,7 +353,7 @@ class ThetaPoint:
         return self.policy._gauss_newton_direction(self)
 
     def natural_direction(self):
-        """``-(L' (Sigma kron I) L)^{-1} grad_theta / 2`` (``-2 vec(E)`` for the full gain)."""
+        """``-(L' (Sigma kron I) L)^{-1} grad_theta`` (``-2 vec(E)`` for the full gain)."""
         return self.policy._natural_direction(self)
 
     def cost_difference(self, other):

@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from conftest import make_lqr, make_stabilizing_gain, rel_err
-from lqrlib import BACKENDS, LQR, structured, unvec, vec
+from lqrlib import BACKENDS, LQR, LQRInputError, structured, unvec, vec
 
 # Every pair of levels of (n, m, gamma, rho) appears in some case (an L9
 # orthogonal array, rho's third column level folded onto its first): 9 cases
@@ -108,7 +108,7 @@ def test_grad_and_hessian_against_autograd(n, m, gamma, rho, backend):
     f = cost_fn(lqr, backend)
     g_ad = torch.autograd.functional.jacobian(f, th)
     H_ad = torch.autograd.functional.hessian(f, th)
-    assert rel_err(lqr.grad(K, backend), g_ad) < 1e-10
+    assert rel_err(vec(lqr.grad(K, backend)), g_ad) < 1e-10
     assert rel_err(lqr.hessian(K, backend), H_ad) < 1e-10
     # Gauss-Newton alone is not the Hessian away from the optimum
     assert rel_err(lqr.gauss_newton(K, backend), H_ad) > 1e-2
@@ -121,7 +121,7 @@ def test_autograd_through_gain_with_grad():
     Kg = K.clone().requires_grad_()
     J = lqr.cost(Kg)
     (gK,) = torch.autograd.grad(J, Kg)
-    assert rel_err(vec(gK), lqr.grad(K)) < 1e-10
+    assert rel_err(gK, lqr.grad(K)) < 1e-10  # both m x n
 
 
 # -- against central finite differences ------------------------------------------
@@ -140,8 +140,8 @@ def test_grad_and_hessian_against_finite_differences(n, m, gamma, rho, backend):
     th, h = vec(K).clone(), 1e-5
     eye = torch.eye(m * n, dtype=th.dtype)
     g_fd = torch.stack([(lqr.cost(th + h * e, backend) - lqr.cost(th - h * e, backend)) / (2 * h) for e in eye])
-    H_fd = torch.stack([(lqr.grad(th + h * e, backend) - lqr.grad(th - h * e, backend)) / (2 * h) for e in eye])
-    assert rel_err(lqr.grad(K, backend), g_fd) < 1e-6
+    H_fd = torch.stack([vec(lqr.grad(th + h * e, backend) - lqr.grad(th - h * e, backend)) / (2 * h) for e in eye])
+    assert rel_err(vec(lqr.grad(K, backend)), g_fd) < 1e-6
     assert rel_err(lqr.hessian(K, backend), H_fd) < 1e-6
 
 
@@ -155,7 +155,7 @@ def test_gradient_gauss_newton_and_residual_formulas(n, m, gamma, rho):
     E = lqr.R @ K - gamma * lqr.B.T @ P @ (lqr.A - lqr.B @ K)
     torch.testing.assert_close(lqr.residual(K), E, rtol=1e-12, atol=1e-14)
     torch.testing.assert_close(lqr.natural_direction(K), -2 * E, rtol=1e-12, atol=1e-14)  # a descent direction
-    torch.testing.assert_close(lqr.grad(K), vec(2 * E @ Sigma), rtol=1e-12, atol=1e-14)
+    torch.testing.assert_close(lqr.grad(K), 2 * E @ Sigma, rtol=1e-12, atol=1e-14)
     G = lqr.R + gamma * lqr.B.T @ P @ lqr.B
     GN = lqr.gauss_newton(K)
     torch.testing.assert_close(GN, 2 * torch.kron(Sigma, G), rtol=1e-12, atol=1e-14)
@@ -249,23 +249,18 @@ def test_hvp_against_hessian(n, m, gamma, rho, backend):
     gen = torch.Generator().manual_seed(7)
     v = torch.randn(m * n, generator=gen, dtype=torch.float64)
     Vb = torch.randn(2, 3, m, n, generator=gen, dtype=torch.float64)
-    # vec-shaped
-    out = lqr.hvp(K, v, backend)
-    assert out.shape == (m * n,)
-    assert rel_err(out, H @ v) < 1e-10
-    # matrix-shaped
+    # an m x n direction: vec(hvp(V)) = H vec(V), the Hessian in vec order
     out = lqr.hvp(K, unvec(v, m, n), backend)
     assert out.shape == (m, n)
-    assert rel_err(out, unvec(H @ v, m, n)) < 1e-10
-    # batched matrices and batched vecs
+    assert rel_err(vec(out), H @ v) < 1e-10
+    # batched matrices
     out = lqr.hvp(K, Vb, backend)
     assert out.shape == (2, 3, m, n)
     assert rel_err(out, unvec(vec(Vb) @ H.T, m, n)) < 1e-10
-    out = lqr.hvp(K, vec(Vb), backend)
-    assert out.shape == (2, 3, m * n)
-    assert rel_err(out, vec(Vb) @ H.T) < 1e-10
-    # numpy directions are accepted
-    assert rel_err(lqr.hvp(K, v.numpy(), backend), H @ v) < 1e-10
+    # numpy directions are accepted; a vec-shaped one is refused (one convention: K-space is m x n)
+    assert rel_err(vec(lqr.hvp(K, unvec(v, m, n).numpy(), backend)), H @ v) < 1e-10
+    with pytest.raises(LQRInputError, match=r"V must have shape"):
+        lqr.hvp(K, v, backend)
 
 
 @pytest.mark.parametrize("n, m, gamma, rho", [(3, 2, 0.9, 0.9), (8, 1, 0.99, 1.3)])
@@ -273,7 +268,7 @@ def test_hvp_against_autograd_double_backward(n, m, gamma, rho):
     lqr, K = case(n, m, gamma, rho)
     v = torch.randn(m * n, generator=torch.Generator().manual_seed(8), dtype=torch.float64)
     _, Hv = torch.autograd.functional.hvp(cost_fn(lqr, "structured"), vec(K), v)
-    assert rel_err(lqr.hvp(K, v), Hv) < 1e-10
+    assert rel_err(vec(lqr.hvp(K, unvec(v, m, n))), Hv) < 1e-10
 
 
 # -- dtypes and devices ---------------------------------------------------------------

@@ -13,8 +13,7 @@ import pytest
 import torch
 
 import harness
-from lqrlib import LQRInputError, NotStabilizingError, optimizers, systems
-from lqrlib.linalg import vec
+from lqrlib import LQRInputError, NotStabilizingError, run, systems
 
 CASES = [(3, 2, 1), (5, 1, 4), (6, 3, 7), (8, 3, 11)]
 
@@ -35,7 +34,7 @@ def _integral_of_gradient(lqr, K, K_new, nodes=16):
     D = K_new - K
     total = 0.0
     for si, wi in zip(s, wts):
-        total += wi / 2 * float(lqr.grad(K + (si + 1) / 2 * D) @ vec(D))
+        total += wi / 2 * float((lqr.grad(K + (si + 1) / 2 * D) * D).sum())
     return total
 
 
@@ -69,7 +68,7 @@ def test_identity_resolves_decreases_below_the_rounding_of_the_cost():
     lqr = systems.pendulum()
     K_star = lqr.optimal_gain()
     K = K_star + 1e-6 * torch.tensor([[0.6, 0.8]], dtype=torch.float64)
-    D = -lqr.grad(K).reshape(1, 2)
+    D = -lqr.grad(K)
     K_new = K + 1e-8 * D
     ref = _integral_of_gradient(lqr, K, K_new)
     eps_J = torch.finfo(torch.float64).eps * float(lqr.cost(K))
@@ -87,12 +86,13 @@ def test_identity_agrees_with_autograd():
     (g,) = torch.autograd.grad(diff, K_new)
     # d/dK' [J(K') - J(K)] = grad J(K')
     expected = lqr.grad(K_new.detach())
-    assert torch.allclose(vec(g), expected, rtol=1e-9, atol=1e-12 * float(expected.abs().max()))
+    assert torch.allclose(g, expected, rtol=1e-9, atol=1e-12 * float(expected.abs().max()))
     # and the slope at D = 0 is <grad J(K), D>
     D = torch.randn(2, 4, generator=gen, dtype=lqr.dtype)
     t = torch.zeros((), dtype=lqr.dtype, requires_grad=True)
     (slope,) = torch.autograd.grad(lqr.cost_difference(K, K + t * D), t)
-    assert abs(float(slope) - float(lqr.grad(K) @ vec(D))) <= 1e-9 * abs(float(lqr.grad(K) @ vec(D)))
+    slope_ref = float((lqr.grad(K) * D).sum())
+    assert abs(float(slope) - slope_ref) <= 1e-9 * abs(slope_ref)
 
 
 def test_identity_is_zero_at_the_same_gain():
@@ -117,8 +117,8 @@ def test_textbook_armijo_accepts_only_true_decreases():
     lqr = systems.pendulum()
     K_star = lqr.optimal_gain()
     K0 = harness.draw_starts(lqr, K_star, 1, 0.5, 3)[0]
-    h = optimizers.run(lqr, K0, "gradient", K_star=K_star, tol=1e-7, max_iter=3000)
+    h = run(lqr, K0, "gradient", grad_tol=None, K_star=K_star, tol=1e-7, max_iter=3000)
     for k in range(h.iterations - 5, h.iterations):
-        K, K_new = h.gains[k], h.gains[k + 1]
+        K, K_new = (torch.as_tensor(x) for x in h.gains[k : k + 2])
         slope = -float(lqr.grad(K).norm() ** 2)
         assert _integral_of_gradient(lqr, K, K_new) <= 0.5e-4 * h.step[k] * slope

@@ -10,7 +10,7 @@ import harness
 import protocols
 from lqrlib import systems
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
-from lqrlib.optimizers import hewer_update
+from lqrlib.riccati import riccati_gain
 
 
 def test_closed_forms_match_autograd():
@@ -108,10 +108,10 @@ def test_reference_solvers_on_a_stable_system():
     lqr = systems.stable_random_system(6, 2, 0)
     out = protocols.reference_solvers(lqr, tol=1e-8, repeats=1)
     assert out["riccati_seconds"] > 0 and out["hewer_converged"]
-    # Hewer's iteration by its own formula from K = 0 reaches the tolerance in the reported iterations
+    # Hewer's iteration by its own formula (K+ = gamma G^{-1} B'PA) from K = 0 reaches the tolerance
     K, K_star = torch.zeros(2, 6, dtype=torch.float64), lqr.optimal_gain()
     for _ in range(out["hewer_iterations"]):
-        K = hewer_update(lqr.at(K))
+        K = riccati_gain(lqr, lqr.value_matrix(K))
     assert float(torch.linalg.matrix_norm(K - K_star)) < 1e-8 * 10
 
 
@@ -155,7 +155,7 @@ def test_newton_spread_sweep_matches_an_independent_newton_step():
             assert lqr.is_stabilizing(K0)
             # the literal Kronecker forms (Eqs 16, 19, 21-23), not the structured ones the sweep uses
             H = lqr.hessian(K0, backend="kronecker")
-            g = lqr.grad(K0)
+            g = lqr.grad(K0).mT.reshape(-1)  # vec(grad), by hand
             lam = torch.linalg.eigvalsh(H)
             assert sw.min_eig[i, j] == pytest.approx(float(lam[0]), rel=1e-8, abs=1e-10 * float(lam.abs().max()))
             d0 = float(torch.linalg.matrix_norm(K0 - K_star))

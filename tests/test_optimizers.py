@@ -17,23 +17,22 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import LQRInputError, NotStabilizingError, PolicyPoint, systems
+import lqrlib
+from lqrlib import Armijo, History, LQRInputError, NotStabilizingError, PolicyPoint, armijo_step, direction, systems
 from lqrlib.linalg import vec
-from lqrlib.optimizers import (
-    DEFAULT_INITIAL_STEP,
-    RULES,
-    Armijo,
-    History,
-    armijo_step,
-    damped_solve,
-    direction,
-    hewer_update,
-    run,
-    solve_direction,
-)
+from lqrlib.optimizers import _DEFAULT_STEP, RULES, _damped_solve
+from lqrlib.riccati import riccati_gain
 from lqrlib.systems import pendulum, random_system, scalar
 
 F64 = torch.float64
+
+# State-feedback runs to |K - K*|_F < 1e-8 unless a test says otherwise (no gradient test).
+run = functools.partial(lqrlib.run, grad_tol=None, tol=1e-8)
+
+
+def _inner(X, Y):
+    """<X, Y> of two m x n matrices (= vec(X) . vec(Y))."""
+    return float((X * Y).sum())
 
 
 # ---------------------------------------------------------------------------
@@ -134,7 +133,7 @@ def test_every_rule_converges_with_armijo(name, scale, rule):
         h = run(lqr, K0, rule, line_search="armijo", K_star=K_star, tol=tol, max_iter=_max_iter(rule))
         assert h.converged, (name, rule, h)
         assert h.error[-1] < tol
-        assert float(torch.linalg.matrix_norm(h.K - K_star)) < tol
+        assert np.linalg.norm(h.K - K_star.numpy()) < tol
         assert "K - K*" in h.reason
         # converged means: stopped at the first iterate inside the tolerance
         assert np.all(h.error[:-1] >= tol)
@@ -209,7 +208,7 @@ def test_armijo_step_accepts_first_trial_satisfying_the_documented_rule(params):
         for rule, initial in [("gradient", 1e-2), ("gradient", 10.0), ("natural", 5.0), ("newton", 4.0)]:
             D = direction(pt, rule)
             a, new = armijo_step(lqr, pt, D, initial, params)
-            slope = float(pt.grad @ vec(D))
+            slope = _inner(pt.grad, D)
             J0 = float(pt.cost)
             assert slope < 0
             if a is None:
@@ -261,13 +260,11 @@ def test_damped_newton_direction_is_descent_at_indefinite_hessian(name, damping)
     lqr, K_star = _system(name)
     K = _indefinite_point(lqr, K_star)
     pt = lqr.at(K)
-    H, g = pt.hessian, pt.grad
+    H, g = pt.hessian, vec(pt.grad)
     lam = torch.linalg.eigvalsh(H)
     assert lam[0] < 0 < lam[-1]
-    d = solve_direction(pt, "newton", damping)
-    D, delta = d.D, d.damping
-    torch.testing.assert_close(direction(pt, "newton", damping), D, rtol=0, atol=0)
-    assert not d.negative_curvature
+    D = direction(pt, "newton", damping)
+    delta = _damped_solve(H, g, damping)[1]
     assert float(g @ vec(D)) < 0
     assert delta > 0
     eye = torch.eye(H.shape[0], dtype=F64)
@@ -290,14 +287,14 @@ def test_damped_newton_direction_is_descent_at_indefinite_hessian(name, damping)
     # a run with either damping from this point still converges
     h = run(lqr, K, "newton", damping=damping, K_star=K_star, tol=1e-8, max_iter=100)
     assert h.converged
-    assert h.min_eig[0] < 0 and h.damping[0] > 0
+    assert h.min_eig[0] < 0 and h.shift[0] > 0
 
 
 def test_newton_cg_direction_is_descent_at_indefinite_hessian():
     lqr, K_star = _system("random42")
     pt = lqr.at(_indefinite_point(lqr, K_star))
     D = direction(pt, "newton_cg")
-    assert float(pt.grad @ vec(D)) < 0
+    assert _inner(pt.grad, D) < 0
 
 
 def test_positive_definite_hessian_gets_no_damping():
@@ -305,11 +302,10 @@ def test_positive_definite_hessian_gets_no_damping():
     (K,) = _starts(lqr, K_star, 1, 0.01, seed=2)
     pt = lqr.at(K)
     assert float(torch.linalg.eigvalsh(pt.hessian)[0]) > 0
-    r0, r1 = solve_direction(pt, "newton", "diagonal"), solve_direction(pt, "newton", "none")
-    D0, D1 = r0.D, r1.D
-    assert r0.damping == 0.0 and r1.damping == 0.0
+    assert _damped_solve(pt.hessian, vec(pt.grad), "diagonal")[1] == 0.0
+    D0, D1 = direction(pt, "newton", "diagonal"), direction(pt, "newton", "none")
     torch.testing.assert_close(D0, D1, rtol=1e-10, atol=1e-14)
-    exact = -torch.linalg.solve(pt.hessian, pt.grad)
+    exact = -torch.linalg.solve(pt.hessian, vec(pt.grad))
     torch.testing.assert_close(vec(D0), exact, rtol=1e-10, atol=1e-14)
 
 
@@ -323,31 +319,27 @@ def test_unit_step_gauss_newton_is_hewer(name, scale):
     lqr, K_star = _system(name)
     for K0 in _starts(lqr, K_star, 2, scale, seed=5):
         gn = run(lqr, K0, "gauss_newton", line_search="fixed", step_size=1, tol=None, max_iter=5)
-        hw = [K0]  # Hewer's policy iteration, by its own formula
+        hw = [K0]  # Hewer's policy iteration, K+ = gamma G^{-1} B'PA, by the Riccati gain formula
         for _ in range(5):
-            hw.append(hewer_update(lqr.at(hw[-1])))
+            hw.append(riccati_gain(lqr, lqr.value_matrix(hw[-1])))
         assert gn.iterations == 5
         scale_K = max(1.0, float(K_star.abs().max()))
-        assert float((gn.gains - torch.stack(hw)).abs().max()) < 1e-10 * scale_K
+        assert np.abs(gn.gains - torch.stack(hw).numpy()).max() < 1e-10 * scale_K
         # policy iteration is monotone
         assert np.all(np.diff(gn.cost) <= 1e-12 * gn.cost[0])
         # both actually move (the comparison is not trivially between constants)
-        assert float((gn.gains[1] - gn.gains[0]).abs().max()) > 1e-3
+        assert np.abs(gn.gains[1] - gn.gains[0]).max() > 1e-3
 
 
 @pytest.mark.parametrize("name", ["scalar", "pendulum", "random42", "random52"])
-def test_hewer_update_matches_formula(name):
+def test_unit_gauss_newton_step_matches_hewers_formula(name):
     lqr, K_star = _system(name)
     for K in _starts(lqr, K_star, 2, 0.3, seed=6):
         P = lqr.value_matrix(K)
         A, B, R, g = lqr.A, lqr.B, lqr.R, lqr.gamma
         expected = g * torch.linalg.inv(R + g * B.T @ P @ B) @ B.T @ P @ A
-        got = hewer_update(lqr.at(K))
-        torch.testing.assert_close(got, expected, rtol=1e-10, atol=1e-12)
         D = direction(lqr.at(K), "gauss_newton")
         torch.testing.assert_close(K + D, expected, rtol=1e-10, atol=1e-12)
-    # K* is a fixed point
-    torch.testing.assert_close(hewer_update(lqr.at(K_star)), K_star, rtol=1e-8, atol=1e-10)
 
 
 # ---------------------------------------------------------------------------
@@ -413,12 +405,12 @@ def test_first_fixed_step_iterate_by_hand(scalar_case, rule, step_size):
         k1 = k0 - step_size * cf["grad"] / second
     hist = run(lqr, [[k0]], rule, line_search="fixed", step_size=step_size, tol=None, max_iter=1)
     assert hist.iterations == 1
-    assert float(hist.gains[0]) == k0
-    assert float(hist.gains[1]) == pytest.approx(k1, rel=1e-8, abs=1e-12)
-    assert float(hist.gains[1]) != pytest.approx(k0, rel=1e-6)  # it moved
+    assert hist.gains[0].item() == k0
+    assert hist.gains[1].item() == pytest.approx(k1, rel=1e-8, abs=1e-12)
+    assert hist.gains[1].item() != pytest.approx(k0, rel=1e-6)  # it moved
     assert hist.step[0] == step_size
     if rule == "newton":
-        assert hist.damping[0] == 0.0
+        assert hist.shift[0] == 0.0
 
 
 # ---------------------------------------------------------------------------
@@ -430,15 +422,13 @@ def test_newton_cg_agrees_with_newton_near_optimum():
     lqr, K_star = _system("random52")
     for K0 in _starts(lqr, K_star, 3, 0.01, seed=8):
         pt = lqr.at(K0)
-        H, g = pt.hessian, pt.grad
+        H, g = pt.hessian, vec(pt.grad)
         lam_min = float(torch.linalg.eigvalsh(H)[0])
         assert lam_min > 0
         # the truncated CG step is within its residual tolerance of the Newton step:
         # |d_cg - d_N| <= |H d_cg + g| / lambda_min <= min(0.5, sqrt|g|) |g| / lambda_min
-        cg = solve_direction(pt, "newton_cg")
-        D_cg = cg.D
+        D_cg = direction(pt, "newton_cg")
         D_n = direction(pt, "newton", "none")
-        assert not cg.negative_curvature
         gn = float(g.norm())
         eta = min(0.5, math.sqrt(gn)) * gn
         assert float((H @ vec(D_cg) + g).norm()) <= eta * (1 + 1e-8)
@@ -450,9 +440,9 @@ def test_newton_cg_agrees_with_newton_near_optimum():
         assert hn.converged and hc.converged
         assert hc.iterations <= 2 * hn.iterations + 3
         assert hn.iterations <= hc.iterations + 1
-        e1 = float(torch.linalg.matrix_norm(hn.gains[1] - hc.gains[1]))
+        e1 = np.linalg.norm(hn.gains[1] - hc.gains[1])
         assert e1 < 0.5 * float(torch.linalg.matrix_norm(K0 - K_star))
-        torch.testing.assert_close(hc.K, hn.K, rtol=0, atol=2e-9)
+        np.testing.assert_allclose(hc.K, hn.K, rtol=0, atol=2e-9)
 
 
 def test_newton_cg_uses_only_hessian_vector_products(monkeypatch):
@@ -497,36 +487,39 @@ def test_history_fields(rule, diagnostics):
     assert h.converged
     N = h.iterations + 1
     assert h.iterations >= 1
-    assert h.gains.shape == (N, lqr.m, lqr.n)
-    for arr in (h.cost, h.error, h.grad_norm, h.step, h.damping, h.negative_curvature, h.lambda_share,
-                h.min_eig, h.time):
+    assert h.gains.shape == (N, lqr.m, lqr.n) and h.thetas.shape == (N, lqr.m * lqr.n)
+    for arr in (h.cost, h.error, h.grad_norm, h.relative_grad, h.step, h.shift, h.negative_curvature,
+                h.lambda_share, h.min_eig, h.evaluations, h.time):
         assert isinstance(arr, np.ndarray) and arr.shape == (N,)
-    torch.testing.assert_close(h.gains[0], K0, rtol=0, atol=0)
-    torch.testing.assert_close(h.K, h.gains[-1], rtol=0, atol=0)
+    np.testing.assert_array_equal(h.gains[0], K0.numpy())
+    np.testing.assert_array_equal(h.K, h.gains[-1])
+    np.testing.assert_array_equal(h.thetas, h.gains.transpose(0, 2, 1).reshape(N, -1))  # theta = vec(K)
     assert h.rule == rule
     assert h.line_search == "armijo"
-    assert h.damping_rule == ("diagonal" if rule == "newton" else "none")
-    # time: nonnegative, nondecreasing
+    newton = rule in ("newton", "newton_gn")
+    assert h.damping == ("diagonal" if newton else "none")
+    # time and evaluations: nonnegative, nondecreasing
     assert h.time[0] >= 0 and np.all(np.diff(h.time) >= 0)
-    # step / damping: what took iterate k to k+1, NaN at the last one
-    assert math.isnan(h.step[-1]) and math.isnan(h.damping[-1])
+    assert h.evaluations[0] == 1 and np.all(np.diff(h.evaluations) >= 1)
+    # step / shift: what took iterate k to k+1, NaN at the last one
+    assert math.isnan(h.step[-1]) and math.isnan(h.shift[-1])
     assert np.all(np.isfinite(h.step[:-1])) and np.all(h.step[:-1] > 0)
-    assert np.all(h.step[:-1] <= DEFAULT_INITIAL_STEP[rule])
-    assert np.all(np.isfinite(h.damping[:-1])) and np.all(h.damping[:-1] >= 0)
-    if rule != "newton":
-        assert np.all(h.damping[:-1] == 0)
+    assert np.all(h.step[:-1] <= _DEFAULT_STEP[rule])
+    assert np.all(np.isfinite(h.shift[:-1])) and np.all(h.shift[:-1] >= 0)
+    if not newton:
+        assert np.all(h.shift[:-1] == 0)
     if rule != "newton_cg":
         assert not h.negative_curvature.any()
-    # cost, error, gradient norm recomputed from the gains
+    # cost, error, gradient norms recomputed from the gains
     for k in range(N):
         pt = lqr.at(h.gains[k])
         assert h.cost[k] == pytest.approx(float(pt.cost), rel=1e-12)
         assert h.grad_norm[k] == pytest.approx(float(pt.grad.norm()), rel=1e-10)
-        assert h.error[k] == pytest.approx(float(torch.linalg.matrix_norm(h.gains[k] - K_star)), rel=1e-12)
+        assert h.relative_grad[k] == pytest.approx(lqrlib.relative_gradient(pt), rel=1e-10)
+        assert h.error[k] == pytest.approx(np.linalg.norm(h.gains[k] - K_star.numpy()), rel=1e-12)
     assert np.all(np.diff(h.cost) <= 0)
     # Lambda share and smallest eigenvalue: where the Hessian was computed
-    computed = diagnostics or rule == "newton"
-    if computed:
+    if diagnostics or newton:
         assert np.all(np.isfinite(h.lambda_share)) and np.all(np.isfinite(h.min_eig))
         assert np.all(h.lambda_share >= 0) and np.all(h.lambda_share <= 1.5)
         for k in (0, N - 1):
@@ -543,12 +536,12 @@ def test_history_error_uses_given_K_star_and_defaults_to_optimum():
     (K0,) = _starts(lqr, K_star, 1, 0.5, seed=11)
     ref = K_star + torch.tensor([[0.3, -0.2]], dtype=F64)
     h = run(lqr, K0, "natural", K_star=ref, tol=None, max_iter=5)
-    expected = [float(torch.linalg.matrix_norm(K - ref)) for K in h.gains]
+    expected = [np.linalg.norm(K - ref.numpy()) for K in h.gains]
     np.testing.assert_allclose(h.error, expected, rtol=1e-13)
     assert not h.converged and h.reason == "max_iter reached"
     # tol given, K_star omitted: the optimum is computed
     h = run(lqr, K0, "gauss_newton", tol=1e-8, max_iter=20)
-    expected = [float(torch.linalg.matrix_norm(K - K_star)) for K in h.gains]
+    expected = [np.linalg.norm(K - K_star.numpy()) for K in h.gains]
     np.testing.assert_allclose(h.error, expected, rtol=1e-8, atol=1e-10)
     assert h.converged
     # neither tol nor K_star: no error available
@@ -559,16 +552,29 @@ def test_history_error_uses_given_K_star_and_defaults_to_optimum():
 def test_history_grad_tol_and_max_iter_zero():
     lqr, K_star = _system("random42")
     (K0,) = _starts(lqr, K_star, 1, 0.3, seed=12)
-    h = run(lqr, K0, "newton", tol=None, grad_tol=1e-6, max_iter=50)
-    assert h.converged and "grad" in h.reason
-    assert h.grad_norm[-1] < 1e-6 and np.all(h.grad_norm[:-1] >= 1e-6)
+    h = run(lqr, K0, "newton", tol=None, grad_tol=1e-6, max_iter=50)  # relative: scale-free
+    assert h.converged and "relative gradient" in h.reason
+    assert h.relative_grad[-1] <= 1e-6 and np.all(h.relative_grad[:-1] > 1e-6)
+    scaled = lqrlib.LQR(lqr.A, lqr.B, 1e6 * lqr.Q, 1e6 * lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma)
+    hs = run(scaled, K0, "newton", tol=None, grad_tol=1e-6, max_iter=50)
+    np.testing.assert_allclose(hs.gains, h.gains, rtol=1e-6, atol=1e-9)  # same path, same stop
     h0 = run(lqr, K0, "gradient", K_star=K_star, max_iter=0)
     assert h0.iterations == 0 and len(h0.gains) == 1
     assert math.isnan(h0.step[0]) and not h0.converged
     # vec(K0) is accepted as well as the m x n matrix
     hv = run(lqr, vec(K0), "gauss_newton", K_star=K_star, max_iter=3)
     hm = run(lqr, K0, "gauss_newton", K_star=K_star, max_iter=3)
-    torch.testing.assert_close(hv.gains, hm.gains, rtol=0, atol=0)
+    np.testing.assert_array_equal(hv.gains, hm.gains)
+
+
+def test_unknown_keywords_and_wrong_types_are_refused(pend):
+    lqr, K0 = pend
+    with pytest.raises(TypeError):
+        lqrlib.run(lqr, K0, "gradient", grad_tolerance=1e-8)  # explicit signature, no **kwargs
+    with pytest.raises(LQRInputError, match="policy"):
+        lqrlib.run(lqr, K0, "gradient", policy="full")
+    with pytest.raises(LQRInputError, match="armijo"):
+        lqrlib.run(lqr, K0, "gradient", armijo=dict(c=0.5))
 
 
 # ---------------------------------------------------------------------------
@@ -626,8 +632,8 @@ def test_bad_arguments_raise_value_error_naming_them(pend, kwargs, match):
 
 
 def test_every_rule_has_a_default_step():
-    assert set(RULES) == set(DEFAULT_INITIAL_STEP)
-    assert all(DEFAULT_INITIAL_STEP[r] > 0 for r in RULES)
+    assert set(RULES) == set(_DEFAULT_STEP)
+    assert all(_DEFAULT_STEP[r] > 0 for r in RULES)
 
 
 @pytest.mark.parametrize(
@@ -653,20 +659,20 @@ def test_fixed_step_leaving_stabilizing_set_stops_cleanly(name, rule, step_size)
     assert np.all(np.isfinite(h.cost)) and np.all(np.isfinite(h.error))
     assert all(lqr.is_stabilizing(K) for K in h.gains)
     # the rejected update really leaves the set
-    D = direction(lqr.at(h.K), rule)
-    assert not lqr.is_stabilizing(h.K + step_size * D)
+    K = torch.as_tensor(h.K)
+    assert not lqr.is_stabilizing(K + step_size * direction(lqr.at(K), rule))
     assert math.isnan(h.step[-1])
 
 
-def test_damped_solve_rejects_unknown_damping_and_makes_descent():
+def test_damped_solve_rejects_unknown_damping_and_makes_descent(pend):
+    with pytest.raises(ValueError, match="damping must be one of"):
+        direction(pend[0].at(pend[1]), "newton", "levenberg")
     H = torch.tensor([[2.0, 0.0], [0.0, -1.0]], dtype=torch.float64)
     g = torch.tensor([1.0, 1.0], dtype=torch.float64)
-    with pytest.raises(ValueError, match="damping must be one of"):
-        damped_solve(H, g, "levenberg")
     for rule in ("diagonal", "eigen"):
-        d, delta = damped_solve(H, g, rule)
+        d, delta = _damped_solve(H, g, rule)
         assert float(g @ d) < 0 and delta > 1.0  # shifted past the eigenvalue -1
-    d, delta = damped_solve(H, g, "none")
+    d, delta = _damped_solve(H, g, "none")
     assert delta == 0.0 and torch.allclose(H @ d, -g)
 
 
@@ -682,7 +688,7 @@ def test_armijo_step_treats_a_boundary_trial_as_not_stabilizing():
     K0 = K_star - 0.1 * (K_b - K_star)  # so that D = K_b - K0 = 1.1 (K_b - K*) descends from K0
     pt = lqr.at(K0)
     D = K_b - K0
-    assert float(pt.grad @ vec(D)) < 0
+    assert _inner(pt.grad, D) < 0
     a, new = armijo_step(lqr, pt, D, 1.0)
     assert a is not None and 0 < a < 1  # the boundary is never accepted: J is infinite there
     assert lqr.is_stabilizing(new.K) and math.isfinite(float(new.cost))

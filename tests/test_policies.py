@@ -7,26 +7,24 @@ import pytest
 import torch
 
 from atlas import curvature_atlas  # the book's one gain grid (book/atlas.py)
-from baselines import minimize  # the book's scipy baselines (book/baselines.py)
+from baselines import classical_iteration, classical_update, minimize  # the book's baselines (book/baselines.py)
 from lqrlib import (
     LQR,
+    FullGain,
+    LinearPolicy,
     LQRInputError,
     NoStabilizingGainError,
     NotStabilizingError,
+    OutputFeedback,
+    PolicyPoint,
+    SparsityPattern,
+    direction,
+    relative_gradient,
+    run,
     systems,
 )
 from lqrlib.linalg import vec
-from lqrlib.policies import (
-    LinearPolicy,
-    OutputFeedback,
-    SparsityPattern,
-    check_stabilizable,
-    classical_iteration,
-    classical_update,
-    fixed_modes,
-    relative_gradient,
-    run,
-)
+from lqrlib.policies import _check_stabilizable, _fixed_modes
 
 torch.set_num_threads(1)
 
@@ -79,9 +77,15 @@ def test_pullbacks_match_autograd_through_theta(plant, kind, scale):
     assert rel(pt.hessian, H) < 1e-9
     v = torch.randn(pol.p, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
     assert rel(pt.hvp(v), H @ v) < 1e-9
-    # Gauss-Newton: L' (2 Sigma kron G) L from the full-gain matrix
+    # Gauss-Newton: L' (2 Sigma kron G) L, against the dense L and the Kronecker backend's matrix
     L = pol.L()
-    assert rel(pt.gauss_newton, L.mT @ pt.point.gauss_newton @ L) < 1e-12
+    kron = PolicyPoint(lqr, pt.K, "kronecker").gauss_newton
+    assert rel(pt.gauss_newton, L.mT @ kron @ L) < 1e-10
+    # the directions solve their systems (undamped Newton with the autograd Hessian)
+    assert rel(H @ direction(pt, "newton", "none"), -g) < 1e-8
+    assert rel(pt.gauss_newton @ direction(pt, "gauss_newton"), -g) < 1e-10
+    fisher = L.mT @ torch.kron(pt.point.Sigma, torch.eye(lqr.m, dtype=torch.float64)) @ L
+    assert rel(fisher @ direction(pt, "natural"), -g) < 1e-10
 
 
 @pytest.mark.parametrize("kind", ["output", "pattern"])
@@ -104,13 +108,26 @@ def test_full_pattern_and_identity_output_reduce_to_state_feedback(plant):
     ref = plant.at(K)
     for pol in (full, ident):
         pt = pol.at(plant, vec(K))
-        assert rel(pt.grad, ref.grad) < 1e-14
+        assert rel(pt.grad, vec(ref.grad)) < 1e-14
         assert rel(pt.hessian, ref.hessian) < 1e-14
         assert rel(pt.gauss_newton, ref.gauss_newton) < 1e-14
         # and the optimizers find K*
-        h = run(plant, pol, vec(K), "newton", grad_tol=1e-12)
+        h = run(plant, vec(K), "newton", policy=pol, grad_tol=1e-12)
         assert h.converged
         assert rel(pol.gain(torch.as_tensor(h.theta)), plant.optimal_gain()) < 1e-9
+
+
+@pytest.mark.parametrize("rule", ["gradient", "natural", "gauss_newton", "newton", "newton_cg", "newton_gn"])
+def test_full_gain_fast_paths_equal_the_generic_identity_class(plant, rule):
+    # FullGain's closed forms (-2E, -G^{-1}E, identity pullbacks) against LinearPolicy(I)'s generic solves
+    K0 = plant.optimal_gain() + 0.05
+    ident = LinearPolicy(torch.eye(plant.m * plant.n, dtype=torch.float64), plant.m, plant.n)
+    a = run(plant, K0, rule, grad_tol=None, max_iter=4)
+    b = run(plant, vec(K0), rule, policy=ident, grad_tol=None, max_iter=4)
+    c = run(plant, vec(K0), rule, policy=FullGain(plant.m, plant.n), grad_tol=None, max_iter=4)
+    np.testing.assert_array_equal(a.thetas, c.thetas)  # the default is FullGain
+    assert np.abs(a.thetas - b.thetas).max() <= 1e-9 * np.abs(a.thetas).max()
+    assert np.abs(a.thetas[-1] - a.thetas[0]).max() > 1e-4  # it moved
 
 
 def test_output_feedback_gauss_newton_step_is_the_classical_iteration(plant):
@@ -135,13 +152,13 @@ def test_classical_iteration_and_unit_gauss_newton_follow_the_same_path(plant):
     pol = _classes(plant)["output"]
     theta = _stabilizing_theta(plant, pol) * 0.9
     a = classical_iteration(plant, pol, theta, max_iter=5, grad_tol=1e-30)
-    b = run(plant, pol, theta, "gauss_newton", line_search="fixed", step_size=1.0, max_iter=5, grad_tol=1e-30)
+    b = run(plant, theta, "gauss_newton", policy=pol, line_search="fixed", step_size=1.0, max_iter=5, grad_tol=1e-30)
     assert a.iterations == b.iterations == 5
     assert np.abs(a.thetas - b.thetas).max() <= 1e-9 * np.abs(b.thetas).max()
 
 
 def _newton_point(lqr, pol, theta0):
-    h = run(lqr, pol, theta0, "newton", grad_tol=1e-12, max_iter=60)
+    h = run(lqr, theta0, "newton", policy=pol, grad_tol=1e-12, max_iter=60)
     assert h.converged, h
     return pol.at(lqr, torch.as_tensor(h.theta)), h
 
@@ -198,7 +215,7 @@ def test_scipy_baselines_reach_the_newton_point(plant):
         assert h.relative_grad[-1] <= 1e-6, h
         assert rel(h.theta, pt.theta) < 1e-5
     for rule in ("gradient", "gauss_newton", "newton_cg", "newton_gn"):
-        h = run(plant, pol, theta, rule, grad_tol=1e-6, max_iter=3000)
+        h = run(plant, theta, rule, policy=pol, grad_tol=1e-6, max_iter=3000)
         assert h.converged, h
         assert rel(h.theta, pt.theta) < 1e-4
         assert np.all(np.diff(h.cost) <= 1e-12 * abs(h.cost[0]))  # Armijo: monotone up to rounding
@@ -254,17 +271,17 @@ def test_fixed_modes_of_a_structure_that_cannot_stabilize():
     A = np.diag([0.5, 1.5])
     lqr = LQR(A, np.ones((2, 1)), np.eye(2), np.eye(1), np.eye(2), np.zeros((2, 2)), 0.9)
     pol = OutputFeedback([[1.0, 0.0]], 1)
-    assert np.allclose(fixed_modes(lqr, pol), [1.5])
+    assert np.allclose(_fixed_modes(lqr, pol), [1.5])
     with pytest.raises(NoStabilizingGainError, match="cannot be moved"):
-        check_stabilizable(lqr, pol)
+        _check_stabilizable(lqr, pol)
     ok = OutputFeedback([[1.0, 1.0]], 1)
-    assert fixed_modes(lqr, ok).size == 0
-    assert check_stabilizable(lqr, ok) is lqr
+    assert _fixed_modes(lqr, ok).size == 0
+    assert _check_stabilizable(lqr, ok) is lqr
     # an optimizer started there says which: no gain of the class, or just not this start
     with pytest.raises(NoStabilizingGainError, match="no gain of this policy class"):
-        run(lqr, pol, torch.zeros(1), "newton")
+        run(lqr, torch.zeros(1), "newton", policy=pol)
     with pytest.raises(NotStabilizingError, match="theta0 is not gamma-stabilizing"):
-        run(lqr, ok, torch.zeros(1), "newton")
+        run(lqr, torch.zeros(1), "newton", policy=ok)
 
 
 def test_relative_gradient_is_scale_free(plant):
@@ -274,7 +291,7 @@ def test_relative_gradient_is_scale_free(plant):
     scaled = LQR(plant.A, plant.B, c * plant.Q, c * plant.R, c * plant.Sigma0, c * plant.Sigma_w, plant.gamma)
     a, b = relative_gradient(pol.at(plant, theta)), relative_gradient(pol.at(scaled, theta))
     assert a > 0 and abs(a - b) <= 1e-12 * a
-    h = run(plant, pol, theta, "newton", grad_tol=1e-9)
+    h = run(plant, theta, "newton", policy=pol, grad_tol=1e-9)
     assert h.converged and h.relative_grad[-1] <= 1e-9 < h.relative_grad[0]
 
 
@@ -293,9 +310,9 @@ def test_bad_input(plant):
     with pytest.raises(LQRInputError, match="theta must be a vector of length p = 4"):
         pol.at(plant, torch.zeros(3))
     with pytest.raises(NotStabilizingError, match="theta0 is not gamma-stabilizing"):
-        run(plant, pol, 1e3 * torch.ones(4), "newton")
+        run(plant, 1e3 * torch.ones(4), "newton", policy=pol)
     with pytest.raises(LQRInputError, match="rule must be one of"):
-        run(plant, pol, torch.zeros(4), "hewer")
+        run(plant, torch.zeros(4), "hewer", policy=pol)
     with pytest.raises(LQRInputError, match="needs an OutputFeedback"):
         classical_iteration(plant, SparsityPattern(np.ones((2, 4))), torch.zeros(8))
     with pytest.raises(LQRInputError, match="method must be one of"):

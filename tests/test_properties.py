@@ -29,8 +29,9 @@ def landscapes(draw):
 
 
 def directions(lqr, seed, k=1):
+    """``k`` random m x n directions."""
     g = torch.Generator().manual_seed(seed)
-    return torch.randn(k, lqr.m * lqr.n, generator=g, dtype=torch.float64)
+    return torch.randn(k, lqr.m, lqr.n, generator=g, dtype=torch.float64)
 
 
 @given(landscapes())
@@ -41,7 +42,7 @@ def test_grad_matches_autograd(case):
         return lqr.cost(unvec(th, lqr.m, lqr.n))
 
     g_ad = torch.autograd.functional.jacobian(f, vec(K))
-    assert rel_err(lqr.grad(K), g_ad) < 1e-10
+    assert rel_err(vec(lqr.grad(K)), g_ad) < 1e-10
 
 
 @given(landscapes(), st.sampled_from(["structured", "kronecker"]))
@@ -61,7 +62,7 @@ def test_hvp_is_symmetric(case, seed):
     lqr, K = case
     u, v = directions(lqr, seed, 2)
     Hu, Hv = lqr.hvp(K, u), lqr.hvp(K, v)
-    a, b = float(u @ Hv), float(v @ Hu)
+    a, b = float((u * Hv).sum()), float((v * Hu).sum())
     scale = float(u.norm() * v.norm() * lqr.hessian(K).norm())
     assert abs(a - b) <= 1e-10 * scale
 
@@ -70,7 +71,7 @@ def test_hvp_is_symmetric(case, seed):
 def test_hessian_from_hvp_is_symmetric_and_matches(case):
     lqr, K = case
     mn = lqr.m * lqr.n
-    cols = lqr.hvp(K, torch.eye(mn, dtype=torch.float64))  # row i is H e_i
+    cols = vec(lqr.hvp(K, unvec(torch.eye(mn, dtype=torch.float64), lqr.m, lqr.n)))  # row i is H e_i
     assert rel_err(cols, cols.T) < 1e-10
     H = lqr.hessian(K)  # symmetrized by construction; the hvp columns above are not
     assert rel_err(cols, H) < 1e-10

@@ -23,7 +23,7 @@ import pytest
 import torch
 
 import harness
-from lqrlib import optimizers, systems
+from lqrlib import run, systems
 
 FULL = os.environ.get("LQR_ROBUST_FULL") == "1"
 THREADS = (1, 2)
@@ -58,7 +58,7 @@ def test_pendulum_claims(threads):
     # textbook Armijo (no allowance) goes far below the protocol's tolerance
     for rule, tol in (("gradient", 1e-9), ("natural", 1e-9), ("gauss_newton", 1e-12), ("newton", 1e-12)):
         for K0 in starts:
-            h = optimizers.run(lqr, K0, rule, K_star=K_star, tol=tol, max_iter=3000)
+            h = run(lqr, K0, rule, grad_tol=None, K_star=K_star, tol=tol, max_iter=3000)
             assert h.error[-1] < tol, (rule, h)
 
 
@@ -132,5 +132,5 @@ def test_shear_building_unit_newton_leaves_the_set(threads):
     lqr = systems.shear_building()
     K_star, starts = _building_starts(lqr, 10 if FULL else 4)
     for K0 in starts:
-        h = optimizers.run(lqr, K0, "newton", line_search="fixed", step_size=1.0, K_star=K_star, tol=None, max_iter=30)
+        h = run(lqr, K0, "newton", line_search="fixed", step_size=1.0, grad_tol=None, K_star=K_star, max_iter=30)
         assert "stabilizing" in h.reason, h

@@ -78,10 +78,12 @@ def test_wrong_gain_shape(K, pattern):
 
 def test_wrong_direction_shape():
     lqr = build()
-    with pytest.raises(LQRInputError, match=r"V must have shape \(\.\.\., 6\) or \(\.\.\., 2, 3\), got \(3, 2\)"):
+    with pytest.raises(LQRInputError, match=r"V must have shape \(\.\.\., 2, 3\) .*got \(3, 2\)"):
         lqr.hvp(np.zeros((M, N)), np.zeros((N, M)))
+    with pytest.raises(LQRInputError, match=r"V must have shape \(\.\.\., 2, 3\) .*got \(6,\)"):
+        lqr.hvp(np.zeros((M, N)), np.zeros(M * N))  # vec-shaped: K-space directions are m x n
     with pytest.raises(LQRInputError, match="V contains NaN or inf"):
-        lqr.hvp(np.zeros((M, N)), np.full(M * N, np.nan))
+        lqr.hvp(np.zeros((M, N)), np.full((M, N), np.nan))
 
 
 # -- symmetry and definiteness -----------------------------------------------------

@@ -504,7 +504,8 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     Hewer's policy iteration is unit-step Gauss-Newton:
 
     >>> from lqrlib import run, systems
-    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton", line_search="fixed", step_size=1.0, tol=1e-10)
+    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton", line_search="fixed", step_size=1.0,
+    ...         grad_tol=None, tol=1e-10)
     >>> h.converged, bool(h.error[-1] < 1e-10)
     (True, True)
     """

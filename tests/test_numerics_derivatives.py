@@ -126,7 +126,7 @@ class TestVanishingQuantities:
         assert lqr.is_stabilizing(K)
         pt = lqr.at(K)
         sc = conditioning.scales(pt)
-        assert sc["grad"] <= 10 * float(torch.linalg.matrix_norm(pt.grad.reshape(3, 2).mT, 2)) * math.sqrt(6)
+        assert sc["grad"] <= 10 * float(torch.linalg.matrix_norm(pt.grad, 2)) * math.sqrt(6)
         assert sc["E"] <= 10 * float(torch.linalg.matrix_norm(pt.E, 2))
 
     def test_requires_grad_gain_without_torch_warning(self):
@@ -141,7 +141,7 @@ class TestVanishingQuantities:
             H = pt.hessian
             pt.hvp(torch.ones(2, 3, dtype=torch.float64))
             (g,) = torch.autograd.grad(pt.cost, k)
-        assert torch.allclose(g.mT.reshape(-1), pt.grad.detach(), rtol=1e-9, atol=0)
+        assert torch.allclose(g, pt.grad.detach(), rtol=1e-9, atol=0)
         assert H.shape == (6, 6)
 
 

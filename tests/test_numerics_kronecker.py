@@ -79,5 +79,5 @@ def test_ordinary_problems_silent_on_the_literal_path(name):
         for G in (K, K + 0.01):
             pt = lqr.at(G, backend="kronecker")
             _ = pt.cost, pt.grad, pt.hessian
-            pt.hvp(torch.ones(lqr.m * lqr.n, dtype=torch.float64))
+            pt.hvp(torch.ones(lqr.m, lqr.n, dtype=torch.float64))
     assert warn_rtol(torch.float64) == 1e-6

@@ -224,12 +224,12 @@ def test_sampled_hessian_error_falls_and_it_holds_lambda(di, K_di):
 
 def test_newton_direction_converges(di, K_di):
     pt = di.at(K_di)
-    D = -torch.linalg.solve(pt.hessian, pt.grad)
+    D = -torch.linalg.solve(pt.hessian, vec(pt.grad))
     est = S.newton_direction(di, K_di, 4000, 80, 0, explore=1.0)
     assert est.value.shape == (1, 2) and not est.extra["fallback"]
     assert rel(vec(est.value), D) < 0.1
     # a descent direction: <grad, D> < 0
-    assert float(pt.grad @ vec(est.value)) < 0
+    assert float(vec(pt.grad) @ vec(est.value)) < 0
     assert (est.rollouts, est.transitions) == (4000, 320000)
 
 

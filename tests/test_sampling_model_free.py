@@ -19,7 +19,7 @@ import torch
 
 import sample_efficiency as SE  # the book's protocol module (book/ is on sys.path, tests/conftest.py)
 from lqrlib import LQRInputError, sampling as S, systems
-from lqrlib.linalg import unvec
+from lqrlib.linalg import unvec, vec
 
 ALLOWED = ("reset", "step", "n", "m", "gamma", "dtype", "device")
 SIZES = (16, 64, 256, 1024, 4096)
@@ -92,7 +92,7 @@ def test_every_estimator_runs_on_transitions_alone(di):
     h = S.sampled_hessian(env, K_DI, 200, 60, 5, explore=1.0)
     assert rel(h.value, pt.hessian) < 0.3
     D = S.newton_direction(env, K_DI, 200, 60, 6, explore=1.0).value
-    D_true = -unvec(torch.linalg.solve(pt.hessian, pt.grad), 1, 2)
+    D_true = -unvec(torch.linalg.solve(pt.hessian, vec(pt.grad)), 1, 2)
     assert rel(D, D_true) < 0.3
     A_hat, B_hat = S.identify(tr)
     assert rel(torch.cat([A_hat, B_hat], 1), torch.cat([di.A, di.B], 1)) < 0.05
@@ -113,7 +113,7 @@ def test_every_learner_runs_on_transitions_alone(di, learner):
 def _hessian_errors(lqr, K, explore, horizon, seeds=8):
     pt = lqr.at(K)
     m, n = K.shape
-    D_true = -unvec(torch.linalg.solve(pt.hessian, pt.grad), m, n)
+    D_true = -unvec(torch.linalg.solve(pt.hessian, vec(pt.grad)), m, n)
     env = RaisingEnvironment(lqr)
     eh, ed = [], []
     for N in SIZES:

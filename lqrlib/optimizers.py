@@ -1,30 +1,20 @@
-"""Policy-optimization rules, their line search and the one loop that runs them.
+"""Policy-optimization rules, their line search and the one loop that runs them (:func:`run`).
 
-Rules (the direction ``d`` in ``theta``, :mod:`lqrlib.policies`; for the full
-gain ``theta = vec(K)``, ``E = R K - gamma B'P Acl``, ``G = R + gamma B'PB``):
+Directions ``d`` in ``theta`` (:mod:`lqrlib.policies`; for the full gain ``theta = vec(K)``,
+``E = R K - gamma B'P Acl``, ``G = R + gamma B'PB``), all added (``theta + a d``) and descending:
 
-================  =======================================================
-rule              direction
-================  =======================================================
-``gradient``      ``-grad J`` (Eq 16)
-``natural``       the gradient preconditioned by the Fisher proxy
-                  ``Sigma kron I`` (Fazel et al. 2018): ``-2 E`` in K
-``gauss_newton``  ``-H^{-1} grad J`` with H of Eq 19: ``-G^{-1} E`` in K
-``newton``        ``-(H + gamma Lambda + delta I)^{-1} grad J`` (Eq 21),
-                  ``delta`` from the ``damping`` rule
-``newton_cg``     the Newton system by truncated conjugate gradients,
-                  Hessian-vector products only
-``newton_gn``     the better of the unit Newton and Gauss-Newton steps
-                  (Gauss-Newton with the line search if neither passes)
-================  =======================================================
-
-Sign convention: a direction is *added*, ``theta_next = theta + a d``, and
-every direction is a descent direction. Hewer's (1971) policy iteration is
-unit-step Gauss-Newton, ``run(lqr, K0, "gauss_newton", line_search="fixed",
-step_size=1.0)``. Damping (``damping=``) of an indefinite Hessian:
-``diagonal`` (``delta = max(2 delta, 1e-10 max|H|)`` from 0 until Cholesky
-succeeds, the reconstruction's), ``eigen`` (eigenvalues replaced by their
-absolute values, floored; Nocedal & Wright 2006, Sec. 3.4) or ``none``.
+- ``gradient``: ``-grad J`` (Eq 16);
+- ``natural``: the gradient preconditioned by the Fisher proxy ``Sigma kron I``
+  (Fazel et al. 2018), ``-2 E`` in K;
+- ``gauss_newton``: ``-H^{-1} grad J``, H of Eq 19, ``-G^{-1} E`` in K; at unit step
+  Hewer's (1971) policy iteration;
+- ``newton``: ``-(H + gamma Lambda + delta I)^{-1} grad J`` (Eq 21), ``damping``
+  ``"diagonal"`` (``delta = max(2 delta, 1e-10 max|H|)`` from 0 until Cholesky succeeds),
+  ``"eigen"`` (eigenvalues by their floored absolute values; Nocedal & Wright 2006,
+  Sec. 3.4) or ``"none"``;
+- ``newton_cg``: the Newton system by truncated CG, Hessian-vector products only;
+- ``newton_gn``: the better of the unit Newton and Gauss-Newton steps (else Gauss-Newton
+  with the line search).
 """
 
 from __future__ import annotations
@@ -71,11 +61,8 @@ class Armijo:
     tries : int
         Number of trial steps before the search gives up.
     slack : float
-        A trial is also accepted when it misses the bound by at most
-        ``slack |J(K)|`` (0, the textbook test, by default). The difference is
-        computed by the performance-difference identity
-        (:meth:`lqrlib.PolicyPoint.cost_difference`), accurate relative to
-        itself, so no allowance for two rounded costs is needed.
+        Also accept a trial missing the bound by at most ``slack |J(K)|`` (0: the textbook test;
+        the difference is computed accurately, :meth:`lqrlib.PolicyPoint.cost_difference`).
 
     Examples
     --------
@@ -103,47 +90,26 @@ class Armijo:
 class History:
     """What one run did, iterate by iterate (index 0 is the start); numpy arrays only.
 
-    Per-update entries (``step``, ``shift``, ``negative_curvature``) at
-    index k describe the move from iterate k to k+1 (NaN / False at the last).
-
     Attributes
     ----------
-    rule : str
-        The rule (:func:`run`) or the baseline's name.
-    thetas : numpy.ndarray, shape (k+1, p)
-        The parameters (``vec(K)`` for the full gain).
-    gains : numpy.ndarray, shape (k+1, m, n)
-        The gains ``K(theta)``.
-    cost : numpy.ndarray
-        ``J`` at each iterate.
-    grad_norm : numpy.ndarray
-        ``|grad_theta J|_2``.
-    relative_grad : numpy.ndarray
-        The stopping measure of :func:`relative_gradient`.
-    evaluations : numpy.ndarray
-        Closed-loop evaluations (Stein solve pairs, or objective calls) up to each iterate.
-    time : numpy.ndarray
-        Wall seconds spent by the algorithm up to each iterate (diagnostics excluded).
+    rule, reason : str
+        The rule (or baseline) and why the run stopped.
     converged : bool
         Whether a stopping test passed.
-    reason : str
-        Why the run stopped.
-    line_search : str
-        ``"armijo"``, ``"fixed"`` or ``"none"``.
-    damping : str
-        Newton's damping rule (``"none"`` for the other rules).
-    error : numpy.ndarray or None
-        ``|K - K*|_F`` (NaN without ``K*``).
-    step : numpy.ndarray or None
-        Step length of each update.
-    shift : numpy.ndarray or None
-        Damping ``delta`` added to Newton's Hessian (``"eigen"``: the largest eigenvalue shift).
-    negative_curvature : numpy.ndarray or None
-        Whether Newton-CG met negative curvature.
-    lambda_share : numpy.ndarray or None
-        ``gamma |Lambda_theta|_F / |Hess_theta|_F`` (NaN where no Hessian was formed).
-    min_eig : numpy.ndarray or None
-        Smallest eigenvalue of ``Hess_theta`` (NaN where no Hessian was formed).
+    thetas, gains : numpy.ndarray
+        The parameters ``(k+1, p)`` (``vec(K)`` for the full gain) and the gains ``(k+1, m, n)``.
+    cost, grad_norm, relative_grad : numpy.ndarray
+        ``J``, ``|grad_theta J|_2`` and :func:`relative_gradient` at each iterate.
+    evaluations, time : numpy.ndarray
+        Closed-loop evaluations (or objective calls) and wall seconds (diagnostics excluded) so far.
+    line_search, damping : str
+        ``"armijo"``, ``"fixed"`` or ``"none"``; Newton's damping rule (``"none"`` for other rules).
+    error, lambda_share, min_eig : numpy.ndarray or None
+        ``|K - K*|_F``, ``gamma |Lambda_theta|_F / |Hess_theta|_F`` and the smallest
+        eigenvalue of ``Hess_theta`` (NaN where not known).
+    step, shift, negative_curvature : numpy.ndarray or None
+        Per update (index k: from iterate k to k+1; NaN / False at the last): the step
+        length, the damping added to Newton's Hessian, whether Newton-CG met negative curvature.
 
     Examples
     --------
@@ -202,13 +168,13 @@ class History:
 def relative_gradient(pt):
     """The scale-free stationarity measure ``|grad J| max(|theta|, 1) / J`` (Dennis and Schnabel 1983, Sec. 7.2).
 
-    Invariant under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and
-    independent of where a run started; :func:`run`'s ``grad_tol`` tests it.
+    Invariant under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and independent of
+    where a run started; the ``grad_tol`` of :func:`run`.
 
     Parameters
     ----------
     pt : PolicyPoint or ThetaPoint
-        A point from :meth:`lqrlib.LQR.at` (``theta = vec(K)``) or :meth:`lqrlib.LinearPolicy.at`.
+        From :meth:`lqrlib.LQR.at` (``theta = vec(K)``) or :meth:`lqrlib.LinearPolicy.at`.
 
     Returns
     -------
@@ -246,8 +212,8 @@ def _damped_solve(H, g, damping):
 def _truncated_cg(hvp, g, max_iter):
     """Truncated CG on ``Hess d = -g`` (Nocedal & Wright 2006, Alg. 7.1): ``(d, negative curvature met)``.
 
-    Stops at a residual ``min(0.5, sqrt|g|) |g|``; on negative curvature it
-    returns the iterate so far (``-g`` at the first step), a descent direction.
+    Stops at a residual ``min(0.5, sqrt|g|) |g|``; on negative curvature it returns the
+    iterate so far (``-g`` at the first step), a descent direction.
     """
     gn = float(g.norm())
     eta = min(0.5, math.sqrt(gn)) * gn
@@ -265,13 +231,6 @@ def _truncated_cg(hvp, g, max_iter):
     return d, False
 
 
-def _theta_point(pt):
-    """A :class:`PolicyPoint` seen as the full gain's :class:`ThetaPoint` (``theta = vec(K)``)."""
-    if isinstance(pt, ThetaPoint):
-        return pt
-    return ThetaPoint(FullGain(pt.lqr.m, pt.lqr.n), pt, vec(pt.K))
-
-
 def _direction(tp, rule, damping):
     """``(d, shift, negative curvature)`` of ``rule`` at the :class:`ThetaPoint` ``tp``."""
     if rule == "gradient":
@@ -287,7 +246,7 @@ def _direction(tp, rule, damping):
 
 
 def direction(pt, rule, damping="diagonal"):
-    """The descent direction of ``rule`` at a point, added: ``next = current + step * direction``.
+    """The descent direction of ``rule`` at a point (added: ``next = current + step * direction``).
 
     Parameters
     ----------
@@ -295,8 +254,7 @@ def direction(pt, rule, damping="diagonal"):
         From :meth:`lqrlib.LQR.at` (the direction is an ``(m, n)`` matrix) or
         :meth:`lqrlib.LinearPolicy.at` (a vector of length ``p``).
     rule : str
-        One of ``gradient``, ``natural``, ``gauss_newton``, ``newton``,
-        ``newton_cg`` (``newton_gn`` chooses between steps, see :func:`run`).
+        ``gradient``, ``natural``, ``gauss_newton``, ``newton`` or ``newton_cg`` (see :func:`run`).
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
 
@@ -307,16 +265,16 @@ def direction(pt, rule, damping="diagonal"):
     Examples
     --------
     >>> from lqrlib import direction, systems
-    >>> lqr = systems.pendulum()
-    >>> pt = lqr.at([[20.0, 10.0]])
+    >>> pt = systems.pendulum().at([[20.0, 10.0]])
     >>> D = direction(pt, "natural")
     >>> bool((D == -2 * pt.E).all()), tuple(D.shape)
     (True, (1, 2))
     """
     _choice(rule, "rule", RULES[:-1])
     _choice(damping, "damping", DAMPINGS)
-    d = _direction(_theta_point(pt), rule, damping)[0]
-    return d if isinstance(pt, ThetaPoint) else unvec(d, pt.lqr.m, pt.lqr.n)
+    if isinstance(pt, ThetaPoint):
+        return _direction(pt, rule, damping)[0]
+    return unvec(_direction(ThetaPoint(FullGain(pt.lqr.m, pt.lqr.n), pt, vec(pt.K)), rule, damping)[0], *pt.K.shape)
 
 
 def _point_or_none(lqr, K):
@@ -329,28 +287,12 @@ def _point_or_none(lqr, K):
         return None
 
 
-def _armijo(lqr, pt, D, initial, params):
-    """:func:`armijo_step` that also returns the number of trials."""
-    slope = float((pt.grad * D).sum())
-    if not slope < 0:
-        return None, None, 0
-    allowance = params.slack * abs(float(pt.cost)) if params.slack else 0.0
-    a = initial
-    for i in range(params.tries):
-        new = _point_or_none(lqr, pt.K + a * D)
-        if new is not None and float(pt.cost_difference(new)) <= params.c * a * slope + allowance:
-            return a, new, i + 1
-        a *= params.shrink
-    return None, None, params.tries
-
-
 def armijo_step(lqr, pt, D, initial, params=Armijo()):
     """Backtracking along ``D`` from ``pt``: the first ``a = initial shrink^i`` that passes Armijo.
 
-    A trial passes when its gain is gamma-stabilizing and
-    ``J(K + a D) - J(K) <= c a <grad J, D>`` (+ ``slack |J(K)|``), the
-    difference computed by the performance-difference identity, not as two
-    rounded costs (near K* the decrease is below the rounding of ``J``).
+    A trial passes when its gain is gamma-stabilizing and ``J(K + a D) - J(K) <= c a <grad J, D>``
+    (+ ``slack |J(K)|``), the difference by the performance-difference identity, not two rounded
+    costs (near K* the decrease is below the rounding of ``J``).
 
     Parameters
     ----------
@@ -379,26 +321,34 @@ def armijo_step(lqr, pt, D, initial, params=Armijo()):
     >>> bool(new.cost < pt.cost)
     True
     """
-    return _armijo(lqr, pt, D, initial, params)[:2]
+    slope = float((pt.grad * D).sum())
+    if not slope < 0:
+        return None, None
+    allowance = params.slack * abs(float(pt.cost)) if params.slack else 0.0
+    a = initial
+    for _ in range(params.tries):
+        new = _point_or_none(lqr, pt.K + a * D)
+        if new is not None and float(pt.cost_difference(new)) <= params.c * a * slope + allowance:
+            return a, new
+        a *= params.shrink
+    return None, None
 
 
 def _better_unit_step(lqr, tp, d_newton, d_gn, c):
-    """Of the unit Newton and Gauss-Newton steps, the lower-cost one that passes Armijo (or None)."""
+    """Of the unit Newton and Gauss-Newton steps, ``(cost change, d, point)`` of the lower one passing Armijo."""
     best = None
     for d in (d_newton, d_gn):
         slope = float(tp.grad @ d)
         new = _point_or_none(lqr, tp.K + tp.policy.gain(d)) if slope < 0 else None
-        if new is not None:
-            diff = float(tp.point.cost_difference(new))
-            if diff <= c * slope and (best is None or diff < best[0]):
-                best = (diff, d, new)
+        diff = math.inf if new is None else float(tp.point.cost_difference(new))
+        if diff <= c * slope and (best is None or diff < best[0]):
+            best = (diff, d, new)
     return best
 
 
 def _start(lqr, policy, start):
-    policy.check(lqr)
     name = "K0" if isinstance(policy, FullGain) else "theta0"
-    t = policy.theta(start, lqr, name)
+    t = policy.theta(start, policy.check(lqr), name)
     try:
         return policy.at(lqr, t)
     except NotStabilizingError as err:
@@ -408,68 +358,69 @@ def _start(lqr, policy, start):
 
 
 def _hessian_diagnostics(tp):
-    H = tp.hessian
-    lam = tp.policy.pullback_matrix(tp.point.transition_term)
+    H, lam = tp.hessian, tp.policy.pullback_matrix(tp.point.transition_term)
     share = tp.point.lqr.gamma * float(torch.linalg.matrix_norm(lam)) / float(torch.linalg.matrix_norm(H))
     return share, float(torch.linalg.eigvalsh(H)[0])
 
 
-def _step(lqr, tp, d, line_search, a0, armijo):
-    """``(new ThetaPoint or None, step, evaluations, failure reason)``; ``K(theta + a d) = K + a K(d)``."""
+def _update(lqr, tp, d, rule, line_search, a0, armijo):
+    """``(new ThetaPoint or None, step, evaluations)`` along ``d``; ``K(theta + a d) = K + a K(d)``."""
+    if rule == "newton_gn":  # the better passing unit step, else Gauss-Newton with the line search
+        d_gn = tp.gauss_newton_direction()
+        best = _better_unit_step(lqr, tp, d, d_gn, armijo.c)
+        if best is not None:
+            return ThetaPoint(tp.policy, best[2], tp.theta + best[1]), 1.0, 2
+        new, a, used = _update(lqr, tp, d_gn, "gauss_newton", line_search, a0, armijo)
+        return new, a, used + 2
     D = tp.policy.gain(d)
     if line_search == "fixed":
-        new, a, evals = _point_or_none(lqr, tp.K + a0 * D), a0, 1
+        new, a = _point_or_none(lqr, tp.K + a0 * D), a0
     else:
-        a, new, evals = _armijo(lqr, tp.point, D, a0, armijo)
+        a, new = armijo_step(lqr, tp.point, D, a0, armijo)
     if new is None:
-        return None, None, evals, ("fixed step left the gamma-stabilizing set" if line_search == "fixed"
-                                   else "line search found no acceptable step")
-    return ThetaPoint(tp.policy, new, tp.theta + a * d), a, evals, None
+        return None, None, 1 if line_search == "fixed" else armijo.tries
+    return ThetaPoint(tp.policy, new, tp.theta + a * d), a, 1 + round(math.log(a / a0) / math.log(armijo.shrink))
 
 
 def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol, K_star, max_iter, armijo):
     _choice(rule, "rule", RULES)
     _choice(line_search, "line_search", LINE_SEARCHES)
     _choice(damping, "damping", DAMPINGS)
-    if policy is not None and not isinstance(policy, LinearPolicy):
-        raise LQRInputError(f"policy must be a LinearPolicy, got {type(policy).__name__}")
-    if not isinstance(armijo, Armijo):
-        raise LQRInputError(f"armijo must be an lqrlib.Armijo, got {type(armijo).__name__}")
+    for value, name, kind in ((policy, "policy", LinearPolicy), (armijo, "armijo", Armijo)):
+        if value is not None and not isinstance(value, kind):
+            raise LQRInputError(f"{name} must be an lqrlib.{kind.__name__}, got {type(value).__name__}")
     max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
     grad_tol = None if grad_tol is None else check_positive_float(grad_tol, "grad_tol")
     tol = None if tol is None else check_positive_float(tol, "tol")
     a0 = _DEFAULT_STEP[rule] if step_size is None else check_positive_float(step_size, "step_size")
-    if K_star is None and tol is not None:
-        K_star = lqr.optimal_gain()
-    K_star = None if K_star is None else lqr.as_gain(K_star, "K_star").detach()
-    return a0, grad_tol, tol, K_star, max_iter
+    K_star = lqr.optimal_gain() if K_star is None and tol is not None else K_star
+    return a0, grad_tol, tol, None if K_star is None else lqr.as_gain(K_star, "K_star").detach(), max_iter
 
 
 def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, damping="diagonal", grad_tol=1e-8,
         tol=None, K_star=None, max_iter=100, armijo=Armijo(), diagnostics=False):
     """Run one rule from ``start`` in the parameters of ``policy`` (the full gain by default).
 
-    Stops when ``relative_gradient <= grad_tol`` or ``|K - K*|_F < tol``
-    (whichever is given and passes first), or after ``max_iter`` updates.
+    Stops at the first test that passes, ``|K - K*|_F < tol`` or ``relative_gradient <= grad_tol``,
+    or after ``max_iter`` updates, or when a step fails (``History.reason`` says which).
 
     Parameters
     ----------
     lqr : LQR
         The system.
     start : array_like
-        The starting gain ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain,
-        else ``theta0`` (length ``p``); it must be gamma-stabilizing.
+        ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain, else ``theta0`` (length ``p``);
+        gamma-stabilizing.
     rule : str
         ``gradient``, ``natural``, ``gauss_newton``, ``newton``, ``newton_cg`` or ``newton_gn``
-        (module docstring).
+        (:mod:`lqrlib.optimizers`).
     policy : LinearPolicy, optional
         The parametrization; :class:`FullGain` (state feedback) by default.
     line_search : {"armijo", "fixed"}
-        Armijo backtracking on the cost-difference identity with stabilizing
-        trials only, or a constant step (the run stops if it leaves the set).
+        Armijo backtracking on the cost-difference identity, stabilizing trials only
+        (:func:`armijo_step`), or a constant step.
     step_size : float, optional
-        The first Armijo trial or the fixed step; per rule by default
-        (gradient 1e-2, natural 0.5, the others 1).
+        The first Armijo trial or the fixed step; by default 1e-2 (gradient), 0.5 (natural), 1.
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
     grad_tol : float or None
@@ -477,14 +428,14 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     tol : float or None
         Tolerance on ``|K - K*|_F`` (None: no such test).
     K_star : array_like, optional
-        The optimum for ``History.error``; computed by :meth:`LQR.optimal_gain` when ``tol`` is given.
+        The optimum for ``History.error``; :meth:`LQR.optimal_gain` when ``tol`` is given without it.
     max_iter : int
         Largest number of updates (0 returns the start only).
     armijo : Armijo
         Line-search parameters.
     diagnostics : bool
-        Record the Hessian's Lambda share and smallest eigenvalue at every
-        iterate for every rule (Newton's are always recorded; not timed).
+        Record the Hessian's Lambda share and smallest eigenvalue for every rule (always for
+        Newton's; not timed).
 
     Returns
     -------
@@ -493,9 +444,8 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     Raises
     ------
     NotStabilizingError
-        If the start is not gamma-stabilizing.
-    NoStabilizingGainError
-        If, moreover, a fixed mode of the class is not gamma-stable.
+        If the start is not gamma-stabilizing (:class:`NoStabilizingGainError` if no gain of the
+        class is, by a fixed mode).
     LQRInputError
         For an unknown rule, line search or damping, or out-of-range tolerances.
 
@@ -535,28 +485,20 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
         if not converged and k < max_iter:
             d, shift, negative = _direction(tp, rule, damping)
         u0 = time.perf_counter()  # diagnostics after the direction: Newton's Hessian is cached (and timed)
-        share, lam_min = _hessian_diagnostics(tp) if diagnostics or newton else (math.nan, math.nan)
-        rec["lambda_share"].append(share)
-        rec["min_eig"].append(lam_min)
+        for key, val in zip(("lambda_share", "min_eig"),
+                            _hessian_diagnostics(tp) if diagnostics or newton else (math.nan, math.nan)):
+            rec[key].append(val)
         untimed += time.perf_counter() - u0
         if converged or k == max_iter:
             break
-        best = None
-        if rule == "newton_gn":
-            d_gn = tp.gauss_newton_direction()
-            best, evals = _better_unit_step(lqr, tp, d, d_gn, armijo.c), evals + 2
-            d = d_gn if best is None else best[1]
-        if best is not None:
-            new, a = ThetaPoint(policy, best[2], tp.theta + d), 1.0
-        else:
-            new, a, used, failed = _step(lqr, tp, d, line_search, a0, armijo)
-            evals += used
-            if new is None:
-                reason = failed
-                break
-        rec["step"].append(a)
-        rec["shift"].append(shift)
-        rec["negative_curvature"].append(negative)
+        new, a, used = _update(lqr, tp, d, rule, line_search, a0, armijo)
+        evals += used
+        if new is None:
+            reason = "fixed step left the gamma-stabilizing set" if line_search == "fixed" else (
+                "line search found no acceptable step")
+            break
+        for key, val in (("step", a), ("shift", shift), ("negative_curvature", negative)):
+            rec[key].append(val)
         tp = new
     return History(rule=rule, line_search=line_search, damping=damping if newton else "none",
                    converged=converged, reason=reason, **{k: np.array(v) for k, v in rec.items()})

@@ -33,9 +33,8 @@ from .policies import FullGain, LinearPolicy, ThetaPoint, _check_stabilizable
 
 __all__ = ["Armijo", "History", "armijo_step", "direction", "relative_gradient", "run"]
 
-RULES = ("gradient", "natural", "gauss_newton", "newton", "newton_cg", "newton_gn")
-LINE_SEARCHES = ("armijo", "fixed")
-DAMPINGS = ("diagonal", "eigen", "none")
+RULES, LINE_SEARCHES, DAMPINGS = (("gradient", "natural", "gauss_newton", "newton", "newton_cg", "newton_gn"),
+                                   ("armijo", "fixed"), ("diagonal", "eigen", "none"))
 
 #: First Armijo trial or fixed step of each rule when ``step_size`` is not given (the reconstruction's).
 _DEFAULT_STEP = {"gradient": 1e-2, "natural": 0.5, "gauss_newton": 1.0, "newton": 1.0, "newton_cg": 1.0,
@@ -444,8 +443,7 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     Raises
     ------
     NotStabilizingError
-        If the start is not gamma-stabilizing (:class:`NoStabilizingGainError` if no gain of the
-        class is, by a fixed mode).
+        If the start is not gamma-stabilizing (``NoStabilizingGainError``: no gain of the class is).
     LQRInputError
         For an unknown rule, line search or damping, or out-of-range tolerances.
 

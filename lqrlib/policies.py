@@ -1,22 +1,14 @@
 """Linear policy classes ``vec(K) = L theta``: the full gain, sparsity patterns, static output feedback.
 
-A class maps ``p`` parameters to the ``m x n`` gain. Everything in ``theta``
-is a pullback of the full-gain quantity at ``K(theta)`` (:meth:`lqrlib.LQR.at`),
-so no ``n^2 x n^2`` matrix is formed:
-
-``grad_theta = L' vec(grad_K)``, ``H_theta = L' (2 Sigma kron G) L`` (Gauss-Newton),
-``Hess_theta = L' (H + gamma Lambda) L`` (exact), ``Hess_theta v = L' vec(Hess_K[K(v)])``.
-
-In ``theta`` every gradient and direction is a vector of length ``p``; the
-full gain (:class:`FullGain`, ``theta = vec(K)``) is the identity map, so
-:func:`lqrlib.run` treats state feedback and structured gains alike. For
-output feedback the unit Gauss-Newton step is the classical output-feedback
-iteration (Levine and Athans 1970; ``book/baselines.py`` checks it against
-scipy's Lyapunov solves), with ``E = G F C - gamma B'PA``:
+Everything in ``theta`` (a vector of length ``p``) is pulled back from the full gain at
+``K(theta)`` (:meth:`lqrlib.LQR.at`), with no ``n^2 x n^2`` matrix: ``grad_theta = L' vec(grad_K)``,
+``H_theta = L' (2 Sigma kron G) L`` (Gauss-Newton), ``Hess_theta = L' (H + gamma Lambda) L``,
+``Hess_theta v = L' vec(Hess_K[K(v)])``. :class:`FullGain` (``theta = vec(K)``) is the identity,
+so :func:`lqrlib.run` treats state feedback and structured gains alike. For output feedback the
+unit Gauss-Newton step is the classical iteration (Levine and Athans 1970; checked against
+scipy's Lyapunov solves in ``book/baselines.py``):
 ``F - G^{-1} E Sigma C' (C Sigma C')^{-1} = gamma G^{-1} B'PA Sigma C' (C Sigma C')^{-1}``.
-
-Argument order, here as everywhere in lqrlib: the system first, then the
-point (``lqr.at(K)``, ``policy.at(lqr, theta)``, ``run(lqr, start, rule)``).
+Argument order, as everywhere in lqrlib: the system first (``lqr.at(K)``, ``policy.at(lqr, theta)``).
 """
 
 from __future__ import annotations
@@ -44,25 +36,19 @@ class LinearPolicy:
     Parameters
     ----------
     L : array_like, shape (m*n, p)
-        The map from parameters to ``vec(K)`` (columns of ``K`` stacked), of
-        full column rank ``p >= 1``.
-    m : int
-        Number of inputs (rows of ``K``).
-    n : int
-        Number of states (columns of ``K``).
+        The map from parameters to ``vec(K)`` (columns stacked), of full column rank ``p >= 1``.
+    m, n : int
+        The shape of ``K`` (inputs, states).
 
     Raises
     ------
     LQRInputError
-        If ``L`` is not finite, not of shape ``(m*n, p)``, or rank deficient.
+        If ``L`` is not finite, not ``(m*n, p)``, or rank deficient.
 
     Examples
     --------
-    >>> import torch
     >>> from lqrlib import LinearPolicy, systems
-    >>> lqr = systems.pendulum()
-    >>> pol = LinearPolicy([[1.0], [0.5]], 1, 2)  # K = theta [1, 0.5]
-    >>> pt = pol.at(lqr, torch.tensor([20.0], dtype=torch.float64))
+    >>> pt = LinearPolicy([[1.0], [0.5]], 1, 2).at(systems.pendulum(), [20.0])  # K = theta [1, 0.5]
     >>> pt.K.tolist(), tuple(pt.grad.shape)
     ([[20.0, 10.0]], (1,))
     """
@@ -80,8 +66,6 @@ class LinearPolicy:
 
     def __repr__(self):
         return f"{type(self).__name__}(m={self.m}, n={self.n}, p={self.p})"
-
-    # -- the map and its adjoint (subclasses override for speed) --------------
 
     def L(self, dtype=torch.float64, device=None):
         """The ``(m n, p)`` matrix of the map ``theta -> vec(K)``."""
@@ -105,8 +89,6 @@ class LinearPolicy:
         K = torch.as_tensor(K, dtype=torch.float64)
         return torch.linalg.lstsq(self.L(K.dtype, K.device), vec(K).unsqueeze(-1)).solution.squeeze(-1)
 
-    # -- evaluation ------------------------------------------------------------
-
     def check(self, lqr):
         """Raise :class:`LQRInputError` unless ``lqr`` is an LQR whose gains are ``(m, n)``."""
         if not isinstance(lqr, LQR):
@@ -126,17 +108,9 @@ class LinearPolicy:
         return t
 
     def at(self, lqr, theta):
-        """Everything at ``K(theta)`` in ``theta`` coordinates (a :class:`ThetaPoint`).
-
-        Raises
-        ------
-        NotStabilizingError
-            If ``K(theta)`` is not gamma-stabilizing.
-        """
+        """Everything at ``K(theta)`` in ``theta`` coordinates, a :class:`ThetaPoint` (NotStabilizingError if not)."""
         t = self.theta(theta, self.check(lqr))
         return ThetaPoint(self, lqr.at(self.gain(t)), t)
-
-    # -- direction fast paths (subclasses override) ----------------------------
 
     def _gauss_newton(self, pt):
         return self.pullback_matrix(2 * torch.kron(pt.Sigma, pt.G))
@@ -151,18 +125,12 @@ class LinearPolicy:
 
 
 class FullGain(LinearPolicy):
-    """Every gain: ``theta = vec(K)`` (the identity map, state feedback).
-
-    Its pullbacks are identities and its directions the closed forms
-    ``-2 E`` (natural) and ``-G^{-1} E`` (Gauss-Newton); no ``mn x mn`` matrix
-    is formed but by Newton.
+    """Every gain, ``theta = vec(K)``: identity pullbacks, directions ``-2 E`` and ``-G^{-1} E`` in closed form.
 
     Parameters
     ----------
-    m : int
-        Number of inputs.
-    n : int
-        Number of states.
+    m, n : int
+        The shape of ``K`` (inputs, states).
 
     Examples
     --------
@@ -362,12 +330,10 @@ class ThetaPoint:
 
 
 def _fixed_modes(lqr, policy, draws=3, seed=0, rtol=1e-8):
-    """Eigenvalues of ``A`` that no gain of the class moves (structural fixed modes).
+    """Eigenvalues of ``A`` that no gain of the class moves: ``A - B K(theta) - lambda I`` singular on random theta.
 
-    ``lambda`` is fixed when ``A - B K(theta) - lambda I`` stays singular on
-    ``draws`` random ``theta`` (a movable mode leaves almost surely): for
-    output feedback the modes uncontrollable from ``B`` or unobservable from
-    ``C``; for a pattern, the decentralized fixed modes of Wang and Davison (1973).
+    For output feedback, the modes uncontrollable or unobservable; for a pattern, the
+    decentralized fixed modes of Wang and Davison (1973).
     """
     policy.check(lqr)
     A = lqr.A.detach().cpu().to(torch.float64).numpy()

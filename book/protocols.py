@@ -318,8 +318,8 @@ def building_comparison(lqr=None, rules=("gradient", "natural", "gauss_newton", 
     first-order rules, so ours are ``0.1 / |G(K*)|_2`` for the natural
     gradient and ``0.1 / |H(K*)|_2`` for the gradient (a tenth of the
     curvature scale, ``G = R + gamma B'PB``, H of Eq 19). ``protocol="armijo"``:
-    the reconstruction's line search. Runs ``iterations`` updates, or stops
-    at ``tol`` when given.
+    the reconstruction's line search. Runs ``iterations`` updates (an int, or a
+    dict per rule), or stops at ``tol`` when given.
     """
     if protocol not in ("fixed", "armijo"):
         raise LQRInputError(f"protocol must be 'fixed' or 'armijo', got {protocol!r}")
@@ -338,9 +338,14 @@ def building_comparison(lqr=None, rules=("gradient", "natural", "gauss_newton", 
             "newton_cg": 1.0,
         }
     steps.update(step_sizes or {})
-    comp = compare_rules(lqr, K0s, rules, K_star, tol=tol, max_iter=iterations,
-                         line_search="fixed" if protocol == "fixed" else "armijo", step_sizes=steps)
-    comp.settings["protocol"] = protocol
+    caps = iterations if isinstance(iterations, dict) else dict.fromkeys(rules, iterations)
+    search = "fixed" if protocol == "fixed" else "armijo"
+    comp = compare_rules(lqr, K0s, rules[:1], K_star, tol=tol, max_iter=caps[rules[0]], line_search=search,
+                         step_sizes=steps)
+    for rule in rules[1:]:  # compare_rules takes one max_iter: a rule at a time where they differ
+        comp.histories.update(compare_rules(lqr, K0s, (rule,), K_star, tol=tol, max_iter=caps[rule],
+                                            line_search=search, step_sizes=steps).histories)
+    comp.settings.update(rules=tuple(rules), max_iter=caps, protocol=protocol)
     return comp
 
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 import harness
+import lqrlib
 import protocols
 from lqrlib import systems
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
@@ -216,18 +217,21 @@ def test_reference_gains_value_iteration_and_scipy():
 
 
 def test_seconds_per_update_counts_moving_updates_only():
-    lqr = systems.slicot_building()
-    comp = protocols.building_comparison(lqr=lqr, rules=("newton", "gauss_newton"), starts=2, iterations=12)
-    # Gauss-Newton with step 0.5 moves K at every update: the plain average
-    gn = comp.seconds_per_update("gauss_newton")
-    plain = np.mean([h.time[-1] / h.iterations for h in comp.histories["gauss_newton"]])
-    assert gn == pytest.approx(plain, rel=1e-12)
-    # Newton: the average over the updates up to the last one that moved K
-    expect = []
-    for h in comp.histories["newton"]:
-        k = max(i + 1 for i in range(h.iterations) if (h.gains[i + 1] - h.gains[i]).abs().max() > 0)
-        expect.append(h.time[k] / k)
-    assert comp.seconds_per_update("newton") == pytest.approx(np.mean(expect), rel=1e-12)
+    # hand-made histories: K moves in updates 1 and 2 only, then stays (a converged run's cache hits)
+    def history(gains, times):
+        n = len(gains)
+        g = np.array(gains, dtype=float).reshape(n, 1, 1)
+        return lqrlib.History(rule="newton", thetas=g.reshape(n, 1), gains=g, cost=np.ones(n), grad_norm=np.ones(n),
+                              relative_grad=np.ones(n), evaluations=np.arange(1, n + 1), time=np.array(times),
+                              converged=True, reason="test")
+
+    moving = history([0.0, 1.0, 2.0, 2.0, 2.0], [0.0, 3.0, 6.0, 6.1, 6.2])
+    always = history([0.0, 1.0, 2.0], [0.0, 1.0, 2.0])
+    comp = harness.Comparison(None, None, [], {"newton": [moving], "gradient": [always]})
+    assert comp.seconds_per_update("newton") == pytest.approx(3.0)  # 6 s over the 2 moving updates, not 6.2 / 4
+    assert comp.seconds_per_update("gradient") == pytest.approx(1.0)
+    comp.histories["still"] = [history([1.0, 1.0], [0.0, 1.0])]
+    assert math.isnan(comp.seconds_per_update("still"))  # no moving update: left out
 
 
 def test_value_iteration_vs_scipy_stops_at_its_own_tolerance():

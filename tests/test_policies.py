@@ -105,13 +105,13 @@ def test_full_pattern_and_identity_output_reduce_to_state_feedback(plant):
     K = plant.optimal_gain() + 0.01
     full = SparsityPattern(np.ones((plant.m, plant.n), dtype=bool))
     ident = OutputFeedback(torch.eye(plant.n, dtype=torch.float64), plant.m)
-    ref = plant.at(K)
+    ref = PolicyPoint(plant, K, "kronecker")  # the paper's literal forms: an independent implementation
     for pol in (full, ident):
         pt = pol.at(plant, vec(K))
-        assert rel(pt.grad, vec(ref.grad)) < 1e-14
-        assert rel(pt.hessian, ref.hessian) < 1e-14
-        assert rel(pt.gauss_newton, ref.gauss_newton) < 1e-14
-        # and the optimizers find K*
+        assert rel(pt.grad, vec(ref.grad)) < 1e-10
+        assert rel(pt.hessian, ref.hessian) < 1e-10
+        assert rel(pt.gauss_newton, ref.gauss_newton) < 1e-10  # OutputFeedback's (C Sigma C') kron G form
+        # and the optimizers find K* (the Riccati solution)
         h = run(plant, vec(K), "newton", policy=pol, grad_tol=1e-12)
         assert h.converged
         assert rel(pol.gain(torch.as_tensor(h.theta)), plant.optimal_gain()) < 1e-9

@@ -211,20 +211,6 @@ class SparsityPattern(LinearPolicy):
         L[self.index, torch.arange(self.index.numel())] = 1.0
         super().__init__(L, m, n)
 
-    def gain(self, theta):
-        out = theta.new_zeros(*theta.shape[:-1], self.m * self.n)
-        return unvec(out.index_copy(-1, self.index.to(theta.device), theta), self.m, self.n)
-
-    def pullback(self, X):
-        return vec(X)[..., self.index.to(X.device)]
-
-    def pullback_matrix(self, H):
-        i = self.index.to(H.device)
-        return H[i][:, i]
-
-    def project(self, K):
-        return vec(torch.as_tensor(K, dtype=torch.float64))[..., self.index]
-
 
 class OutputFeedback(LinearPolicy):
     """Static output feedback ``u = -F y`` with ``y = C x``: ``K = F C``, ``theta = vec(F)``.
@@ -257,15 +243,9 @@ class OutputFeedback(LinearPolicy):
         m = check_positive_int(m, "m")
         super().__init__(torch.kron(C.mT.contiguous(), torch.eye(m, dtype=torch.float64)), m, n)
 
-    def gain(self, theta):
-        return unvec(theta, self.m, self.q) @ self.C.to(theta.dtype)
-
     def feedback(self, theta):
         """``F`` (``m x q``) from ``theta = vec(F)``."""
         return unvec(theta, self.m, self.q)
-
-    def pullback(self, X):
-        return vec(X @ self.C.to(X.dtype).mT)
 
     def _gauss_newton(self, pt):
         C = self.C.to(pt.Sigma.dtype)

@@ -225,11 +225,6 @@ def _stabilizing_gain(lqr, K, name):
     return K
 
 
-def _matrix(g, m, n):
-    """A gradient as an m x n matrix (``lqr.grad`` may give vec(K)-ordered vectors)."""
-    return unvec(g, m, n) if g.dim() == 1 else g
-
-
 def _referee(lqr):
     J_star = float(lqr.cost(lqr.optimal_gain()))
 
@@ -539,7 +534,7 @@ def estimator_errors(lqr, K, sizes, seeds=6, horizon=60, explore=1.0, radius=0.0
 
     out = {k: np.empty((seeds, len(sizes))) for k in ESTIMATORS}
     GE = torch.cat([pt.G, pt.E], 1)
-    grad = _matrix(pt.grad, m, n)
+    grad = pt.grad
     D_true = -unvec(torch.linalg.solve(pt.hessian, vec(grad)), m, n)
     for s in range(seeds):
         for j, N in enumerate(sizes):

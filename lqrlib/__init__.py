@@ -30,6 +30,8 @@ from .errors import (
 )
 from .linalg import SteinSolver, commutation, gamma_stability, solve_stein, unvec, vec
 from .lqr import LQR, PolicyPoint
+from .optimizers import Armijo, History, armijo_step, direction, relative_gradient, run
+from .policies import FullGain, LinearPolicy, OutputFeedback, SparsityPattern
 from .response import closed_loop_response
 
 __all__ = [
@@ -47,6 +49,16 @@ __all__ = [
     "unvec",
     "vec",
     "closed_loop_response",
+    "run",
+    "Armijo",
+    "History",
+    "armijo_step",
+    "direction",
+    "relative_gradient",
+    "LinearPolicy",
+    "FullGain",
+    "SparsityPattern",
+    "OutputFeedback",
 ]
 
 __version__ = "0.1.0"

@@ -58,7 +58,7 @@ def q_at(lqr, K, N, T, seed, explore=1.0):
 
 
 def grad_vec(pt):
-    return vec(pt.grad) if pt.grad.dim() == 2 else pt.grad
+    return vec(pt.grad)
 
 
 # -- the double integrator -------------------------------------------------

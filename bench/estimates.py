@@ -3,10 +3,11 @@
     python bench/estimates.py            # full run (about a minute on 2 cores)
     python bench/estimates.py --quick    # smoke run (< 20 s)
 
-Every timing is taken twice, interleaved, with the estimates on
-(``lqrlib.conditioning.ENABLED = True``, the library default) and off (the
-behaviour before issue 16: only the Stein solver's own check); the ratio
-on / off of the medians is printed. The tasks:
+Every timing is taken twice, interleaved, on the same data in one run: with
+the accuracy checks on (``LQR(..., check_accuracy=True)``, the library
+default) and off (``check_accuracy=False``: no estimate and no warning, the
+Stein solver's own check included); the ratio on / off of the medians is
+printed. The tasks:
 
   point   a fresh PolicyPoint's cost, gradient and exact Hessian (structured)
   hvp     a fresh PolicyPoint's gradient and four Hessian-vector products
@@ -14,9 +15,10 @@ on / off of the medians is printed. The tasks:
   kron    cost, gradient and Hessian with backend="kronecker" (small n only)
 
 on the bench family (bench/_common.FAMILY_DOC) at its evaluation gain, on
-the two buildings at K* and on the pendulum at K* and at 1.5 K*. Target:
-ratios within 1.10 on the ordinary path (the structured backend: point,
-hvp, kstar); the literal path (kron) is reported beside it.
+the two buildings at K* and on the pendulum at K* and at 1.5 K*. Target
+(issue 25): over every task, a median ratio within 1.10 and the largest
+within 1.25; the ordinary path (the structured backend: point, hvp, kstar)
+and the literal path (kron) are also reported apart.
 """
 
 from __future__ import annotations
@@ -42,11 +44,19 @@ for _p in (_ROOT, _HERE):
 import torch
 
 from _common import evaluation_gain, machine_info, table, well_posed
-from lqrlib import PolicyPoint, conditioning, systems
+from lqrlib import LQR, PolicyPoint, systems
+
+MEDIAN_TARGET, WORST_TARGET = 1.10, 1.25
 
 
-def paired(fn, repeats, budget):
-    """Medians of ``fn()`` with the estimates on and off, interleaved call by call.
+def unchecked(lqr):
+    """The same problem (the same tensors) with ``check_accuracy=False``."""
+    return LQR(lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma, backend=lqr.backend,
+               check_accuracy=False)
+
+
+def paired(fns, repeats, budget):
+    """Medians of ``fns[True]()`` (checks on) and ``fns[False]()`` (off), interleaved call by call.
 
     At least ``repeats`` pairs, more for fast tasks (up to about ``budget``
     seconds of calls, at most 1000 pairs): a 1 ms task needs hundreds of
@@ -54,17 +64,14 @@ def paired(fn, repeats, budget):
     """
     on, off = [], []
     for flag in (True, False):  # warm-up of both
-        conditioning.ENABLED = flag
         t0 = time.perf_counter()
-        fn()
+        fns[flag]()
     repeats = max(repeats, min(1000, int(budget / (2 * max(time.perf_counter() - t0, 1e-6)))))
     for _ in range(repeats):
         for flag, acc in ((True, on), (False, off)):
-            conditioning.ENABLED = flag
             t0 = time.perf_counter()
-            fn()
+            fns[flag]()
             acc.append(time.perf_counter() - t0)
-    conditioning.ENABLED = True
     return statistics.median(on), statistics.median(off)
 
 
@@ -117,18 +124,23 @@ def main():
     cases += [("pendulum at K*", pend, Ks, True), ("pendulum at 1.5 K*", pend, 1.5 * Ks, False)]
     rows, ratios = [], {"ordinary": [], "literal": []}
     for label, lqr, K, kron in cases:
-        for task, fn in tasks(lqr, K, kron).items():
+        checked, quiet = tasks(lqr, K, kron), tasks(unchecked(lqr), K, kron)
+        for task in checked:
             if args.quick and task == "kstar" and lqr.n > 32:
                 continue
-            on, off = paired(fn, reps, budget)
+            on, off = paired({True: checked[task], False: quiet[task]}, reps, budget)
             ratios["literal" if task == "kron" else "ordinary"].append(on / off)
             rows.append([label, task, fmt(off), fmt(on), f"{on / off:.3f}"])
     print()
-    print(table(["problem", "task", "off (before)", "on (issue 16)", "ratio"], rows))
+    print(table(["problem", "task", "check_accuracy=False", "check_accuracy=True", "ratio"], rows))
     print()
     for path, r in ratios.items():
-        verdict = f" ({'PASS' if max(r) <= 1.10 else 'ABOVE'} the 1.10 target)" if path == "ordinary" else ""
-        print(f"{path} path: median ratio {statistics.median(r):.3f}, largest {max(r):.3f}{verdict}")
+        print(f"{path} path: median ratio {statistics.median(r):.3f}, largest {max(r):.3f}")
+    r = ratios["ordinary"] + ratios["literal"]
+    med, worst = statistics.median(r), max(r)
+    verdict = "PASS" if med <= MEDIAN_TARGET and worst <= WORST_TARGET else "ABOVE"
+    print(f"every task: median ratio {med:.3f} (target {MEDIAN_TARGET}), largest {worst:.3f} "
+          f"(target {WORST_TARGET}): {verdict}")
 
 
 if __name__ == "__main__":

@@ -65,7 +65,7 @@ class IllConditionedWarning(UserWarning):
     for the dtype (1e-6 in float64, 1e-2 in float32) against the exact answer
     to the problem exactly as stored in floating point, where the error of a
     quantity is measured relative to *the size of the terms that cancel in
-    it* (:func:`lqrlib.conditioning.scales`):
+    it* (:meth:`lqrlib.conditioning.PointAccuracy.scales`, ``pt.accuracy.scales()``):
 
     * P, Sigma and the cost (no cancellation): relative to their own norm;
     * the residual ``E = R K - gamma B' P Acl`` and the directions built from
@@ -86,15 +86,16 @@ class IllConditionedWarning(UserWarning):
     bound: ``ERROR_FACTOR * cond * eps`` for P, Sigma and the cost, ``cond``
     the norm of the inverse Stein operator of the closed loop
     (:attr:`lqrlib.linalg.SteinSolver.condition`, or from the LU of the
-    literal path, :func:`lqrlib.conditioning.kronecker_solve`); first-order
+    literal path, :func:`lqrlib.kronecker.checked_solve`); first-order
     estimates with the actual right-hand sides for E, the gradient and the
-    Hessian (:func:`lqrlib.conditioning.estimates`: they grow like ``cond^2 eps``
+    Hessian (``pt.accuracy.estimates()``: they grow like ``cond^2 eps``
     when Q or the noise does not see a slow mode); and a statistical estimate
     of the closed-loop Stein condition's effect on K*
     (:func:`lqrlib.conditioning.gain_forward_error`), which a small Riccati
     residual cannot replace. Estimates may be pessimistic; they are not meant
     to be below the error. The book's accuracy chapter measures errors
-    against estimates on these problem families.
+    against estimates on these problem families. ``LQR(check_accuracy=False)``
+    turns the estimates and this warning off.
     """
 
 

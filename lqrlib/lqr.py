@@ -58,6 +58,11 @@ class LQR:
         Default implementation of the matrix equations (:data:`lqrlib.BACKENDS`;
         see the module docstrings of :mod:`lqrlib.structured` and
         :mod:`lqrlib.kronecker`).
+    check_accuracy : bool, optional
+        Estimate the error of every returned value and emit
+        :class:`lqrlib.IllConditionedWarning` where it may exceed the contract's
+        bound (default True; the contract is stated there). False skips the
+        estimates and their warnings; the values are the same.
 
     Notes
     -----
@@ -91,7 +96,7 @@ class LQR:
     True
     """
 
-    def __init__(self, A, B, Q, R, Sigma0, Sigma_w, gamma, backend="structured"):
+    def __init__(self, A, B, Q, R, Sigma0, Sigma_w, gamma, backend="structured", check_accuracy=True):
         dtype, device = infer_dtype_device(A, B, Q, R, Sigma0, Sigma_w)
         mats = {}
         for name, x in dict(A=A, B=B, Q=Q, R=R, Sigma0=Sigma0, Sigma_w=Sigma_w).items():
@@ -113,6 +118,9 @@ class LQR:
             check_psd(mats[name], name, strict=(name == "R"))
         self.gamma = check_gamma(gamma)
         self.backend = _check_backend(backend)
+        if not isinstance(check_accuracy, bool):
+            raise LQRInputError(f"check_accuracy must be True or False, got {check_accuracy!r}")
+        self.check_accuracy = check_accuracy
         self.A, self.B, self.Q, self.R = mats["A"], mats["B"], mats["Q"], mats["R"]
         self.Sigma0, self.Sigma_w = mats["Sigma0"], mats["Sigma_w"]
         self.n, self.m = n, m
@@ -129,6 +137,11 @@ class LQR:
     def device(self):
         """Device of all computations."""
         return self.A.device
+
+    @cached_property
+    def _weights(self):
+        """Constants of the accuracy estimates (:class:`lqrlib.conditioning.Weights`), computed once."""
+        return conditioning.Weights(self)
 
     @property
     def Sigma_eff(self):
@@ -295,7 +308,12 @@ class PolicyPoint:
     @cached_property
     def stein(self):
         """Shared Stein solver for the closed loop (structured backend); stability was decided above."""
-        return SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius)
+        return SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius, warn=self.lqr.check_accuracy)
+
+    @cached_property
+    def accuracy(self):
+        """The error estimates at this point (:class:`lqrlib.conditioning.PointAccuracy`)."""
+        return conditioning.PointAccuracy(self)
 
     @cached_property
     def P(self):
@@ -317,8 +335,7 @@ class PolicyPoint:
         """Residual ``E = R K - gamma B' P Acl`` of Eq 16."""
         s = self.lqr
         E = structured.residual(s.R, s.B, self.P, self.Acl, self.K, s.gamma)
-        self.__dict__["E"] = E  # the estimate reads it (issue 16 hook)
-        conditioning.check(self, "E")
+        self.accuracy.check("E", E)  # issue 16 hook: the derivative estimate
         return E
 
     @cached_property
@@ -349,7 +366,7 @@ class PolicyPoint:
     def grad(self):
         """Gradient, Eq 16, as vec."""
         S = self.Sigma  # before E, so that E's estimate can use Sigma's bounds as well
-        conditioning.check(self, "grad")  # issue 16 hook: the derivative estimate
+        self.accuracy.check("grad")  # issue 16 hook: the derivative estimate
         return structured.gradient(self.E, S)
 
     @cached_property
@@ -366,7 +383,7 @@ class PolicyPoint:
     def hessian(self):
         """Exact Hessian ``H + gamma Lambda``, symmetrized against rounding."""
         H = self.gauss_newton + self.lqr.gamma * self.transition_term
-        conditioning.check(self, "hessian", lambda: float(torch.linalg.vector_norm(self.transition_term.detach())))
+        self.accuracy.check("hessian", lam_norm=lambda: float(torch.linalg.vector_norm(self.transition_term.detach())))
         return (H + H.mT) / 2
 
     def hvp(self, V):
@@ -382,5 +399,5 @@ class PolicyPoint:
             )
         Vm = V if as_matrix else unvec(V, m, n)
         out = self._impl.hvp(self, Vm)
-        conditioning.check_hvp(self, Vm, out)
+        self.accuracy.check_hvp(Vm, out)
         return out if as_matrix else vec(out)

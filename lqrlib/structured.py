@@ -28,23 +28,6 @@ import torch
 
 from .linalg import kron, unvec, vec
 
-__all__ = [
-    "COND_MAX",
-    "EIG_RTOL",
-    "cond_limit",
-    "EIG_ERROR_FACTOR",
-    "value_matrix",
-    "state_covariance",
-    "residual",
-    "gradient",
-    "gauss_newton",
-    "value_matrix_derivative",
-    "state_covariance_derivative",
-    "transition_apply",
-    "transition_term",
-    "hvp",
-]
-
 #: Largest eigenvector condition number for which the eigenbasis contraction
 #: of Lambda is trusted in float64; its rounding error grows like cond(U) * eps
 #: (U the eigenvector matrix), times a modest factor (about 20 measured).

@@ -1,7 +1,7 @@
 """Shared oracles and problem families of the tests/test_numerics_*.py files (issues 10 and 16).
 
 The references are independent of the code under test: the literal Kronecker
-solves in mpmath at 50 to 60 digits (:func:`lqrlib.accuracy.reference`), a
+solves in mpmath at 50 to 60 digits (:func:`oracle.reference`, ``book/oracle.py``), a
 Newton-Kleinman iteration in mpmath for K*, the scalar DARE's closed form in
 mpmath, or facts (a gain that stabilizes). The accuracy contract they check
 is stated in :class:`lqrlib.IllConditionedWarning`.

@@ -2,9 +2,9 @@
 
 The contract (:class:`lqrlib.IllConditionedWarning`) measures each quantity
 against the size of the terms that cancel in it; the references are mpmath
-solves at 60 digits on the exact float data (:func:`lqrlib.accuracy.reference`).
+solves at 60 digits on the exact float data (:func:`oracle.reference`, ``book/oracle.py``).
 Each case ends accurate within the contract or warned, and the estimate that
-decides the warning (:func:`lqrlib.conditioning.estimates`) is not below the
+decides the warning (``pt.accuracy.estimates()``) is not below the
 measured error.
 """
 
@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import IllConditionedWarning, accuracy, conditioning, systems
+import oracle
+from lqrlib import IllConditionedWarning, systems
 from lqrlib.linalg import warn_rtol
 from numerics_helpers import ORDINARY, no_warning, recorded, slow_mode_system
 
@@ -34,7 +35,7 @@ class TestSlowModeQDoesNotSee:
     @pytest.mark.parametrize("delta, seed", [(1e-8, 0), (3e-9, 0), (1e-8, 4), (3e-9, 5)])
     def test_float64_warned_and_estimate_not_below_error(self, delta, seed):
         lqr, K = slow_mode_system(delta, seed=seed)
-        errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=60))
+        errs = oracle.contract_errors(lqr, K, oracle.reference(lqr, K, dps=60))
         # the Stein condition alone would not warn: 20 cond eps is below the bound ...
         assert 20 * errs["condition"] * 2.2e-16 < warn_rtol(torch.float64)
         # ... while the gradient error is of order cond^2 eps, far above it, and above the bound: so the
@@ -51,8 +52,8 @@ class TestSlowModeQDoesNotSee:
         on some machines); that it is far outside the contract is not.
         """
         lqr, K = slow_mode_system(1e-13, singular_sigma=True)
-        ref = accuracy.reference(lqr, K, dps=60)
-        errs = accuracy.contract_errors(lqr, K, ref)
+        ref = oracle.reference(lqr, K, dps=60)
+        errs = oracle.contract_errors(lqr, K, ref)
         assert errs["hessian"] > 1e3 * warn_rtol(torch.float64)  # grossly wrong ...
         assert errs["warned"] and errs["est_hessian"] >= errs["hessian"]  # ... and said so
 
@@ -61,28 +62,28 @@ class TestSlowModeQDoesNotSee:
         lqr, _ = slow_mode_system(1e-8, unstable=1.1 / math.sqrt(0.9))
         with recorded():  # K* itself may warn too; what is judged here is the Hessian at K*
             K = lqr.optimal_gain()
-        errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=60))
+        errs = oracle.contract_errors(lqr, K, oracle.reference(lqr, K, dps=60))
         assert _contract_holds(errs, torch.float64)
         assert errs["est_hessian"] >= errs["hessian"] and errs["est_grad"] >= errs["grad"]
 
     @pytest.mark.parametrize("delta", [1e-2, 1e-4])
     def test_mild_slow_mode_stays_silent_and_accurate(self, delta):
         lqr, K = slow_mode_system(delta)
-        errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=60))
+        errs = oracle.contract_errors(lqr, K, oracle.reference(lqr, K, dps=60))
         assert not errs["warned"]
         assert max(errs[k] for k in QUANTITIES) < warn_rtol(torch.float64)
 
     def test_directions_are_covered(self):
         """The natural and Gauss-Newton directions are built from E: warned where E may be wrong."""
         lqr, K = slow_mode_system(1e-13, singular_sigma=True)
-        ref = accuracy.reference(lqr, K, dps=60)
+        ref = oracle.reference(lqr, K, dps=60)
         Acl = lqr.A.numpy()
         E_ref = -lqr.gamma * lqr.B.numpy().T @ ref["P"] @ Acl  # K = 0
         with recorded() as caught:
             pt = lqr.at(K)
             D = -2 * pt.E
-        est = conditioning.estimates(pt)["E"]
-        err = float(np.linalg.norm(D.numpy() + 2 * E_ref)) / (2 * conditioning.scales(pt)["E"])
+        est = pt.accuracy.estimates()["E"]
+        err = float(np.linalg.norm(D.numpy() + 2 * E_ref)) / (2 * pt.accuracy.scales()["E"])
         assert est >= err
         assert caught or err < warn_rtol(torch.float64)
 
@@ -95,7 +96,7 @@ class TestSlowModeFloat32:
         far_off = 0
         for seed in range(16):
             lqr, K = slow_mode_system(delta, seed=seed)
-            errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=50), torch.float32)
+            errs = oracle.contract_errors(lqr, K, oracle.reference(lqr, K, dps=50), torch.float32)
             assert _contract_holds(errs, torch.float32), seed
             assert errs["est_grad"] >= errs["grad"] and errs["est_hessian"] >= errs["hessian"], seed
             far_off += max(errs[k] for k in QUANTITIES) > warn_rtol(torch.float32)
@@ -110,14 +111,14 @@ class TestVanishingQuantities:
         lqr = ORDINARY[name]()
         with no_warning():
             K = lqr.optimal_gain()
-            errs = accuracy.contract_errors(lqr, K, accuracy.reference(lqr, K, dps=60))
+            errs = oracle.contract_errors(lqr, K, oracle.reference(lqr, K, dps=60))
         assert not errs["warned"]
         # relative to the terms that cancel (R K Sigma and gamma B'P Acl Sigma): accurate ...
         assert errs["grad"] < warn_rtol(torch.float64) and errs["est_grad"] < warn_rtol(torch.float64)
         assert errs["est_grad"] >= errs["grad"]
         # ... while the gradient itself is tiny next to those terms, so its own relative error says nothing
         pt = lqr.at(K)
-        assert float(pt.grad.norm()) < 1e-8 * conditioning.scales(pt)["grad"]
+        assert float(pt.grad.norm()) < 1e-8 * pt.accuracy.scales()["grad"]
 
     def test_scale_equals_own_norm_without_cancellation(self):
         """Away from K* the scale is within a small factor of the quantity's own norm (no leniency)."""
@@ -125,7 +126,7 @@ class TestVanishingQuantities:
         K = lqr.optimal_gain() + 0.05
         assert lqr.is_stabilizing(K)
         pt = lqr.at(K)
-        sc = conditioning.scales(pt)
+        sc = pt.accuracy.scales()
         assert sc["grad"] <= 10 * float(torch.linalg.matrix_norm(pt.grad.reshape(3, 2).mT, 2)) * math.sqrt(6)
         assert sc["E"] <= 10 * float(torch.linalg.matrix_norm(pt.E, 2))
 

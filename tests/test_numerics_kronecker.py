@@ -1,7 +1,7 @@
 """Issue 16, case 3: the literal Kronecker path obeys the same contract as the structured one.
 
 Its solves estimate their condition from their own LU
-(:func:`lqrlib.conditioning.kronecker_solve`, one extra solve with the same
+(:func:`lqrlib.kronecker.checked_solve`, one extra solve with the same
 factors) and the derivative quantities carry the same first-order estimates;
 the contract is stated in :class:`lqrlib.IllConditionedWarning`.
 """
@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import IllConditionedWarning, accuracy, conditioning, systems
+import oracle
+from lqrlib import IllConditionedWarning, kronecker, systems
 from lqrlib.linalg import kron, vec, warn_rtol
 from numerics_helpers import ORDINARY, no_warning, recorded, rel
 
@@ -40,8 +41,8 @@ def test_non_normal_30_state_loop_warns_on_both_paths():
 
 @pytest.mark.parametrize("margin", [1e-13, 1e-11])
 def test_margin_system_warns_and_errors_stay_below_estimate(margin):
-    lqr, K = accuracy.margin_system(margin, n=3, m=1, seed=1)
-    ref = accuracy.reference(lqr, K, dps=60)
+    lqr, K = oracle.margin_system(margin, n=3, m=1, seed=1)
+    ref = oracle.reference(lqr, K, dps=60)
     with recorded() as caught:
         pt = lqr.at(K, backend="kronecker")
         errs = {"cost": rel(pt.cost, ref["cost"]), "hessian": rel(pt.hessian, ref["hessian"])}
@@ -53,11 +54,11 @@ def test_margin_system_warns_and_errors_stay_below_estimate(margin):
 
 def test_lu_condition_is_the_inverse_operator_norm():
     """|T^{-1}(I)|_2 from the LU is the norm of T^{-1} on symmetric matrices (spectral norms)."""
-    lqr, K = accuracy.margin_system(1e-3, cond=10.0, n=3, m=1, seed=2)
+    lqr, K = oracle.margin_system(1e-3, cond=10.0, n=3, m=1, seed=2)
     Acl = lqr.closed_loop(K)
     T = torch.eye(9, dtype=torch.float64) - lqr.gamma * kron(Acl, Acl)
     with recorded() as caught:
-        X = conditioning.kronecker_solve(T, vec(torch.eye(3, dtype=torch.float64)))
+        X = kronecker.checked_solve(T, vec(torch.eye(3, dtype=torch.float64)))
     assert not caught
     W = X.reshape(3, 3).mT
     smax = float(torch.linalg.svdvals(torch.linalg.inv(T))[0])  # |T^{-1}| from vec to vec (Frobenius norms)

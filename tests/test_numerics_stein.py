@@ -1,7 +1,7 @@
 """The Stein solves and the warning contract (issue 10; the derivative estimates of issue 16).
 
 Against the literal Kronecker solve in mpmath at 50 to 60 digits
-(:func:`lqrlib.accuracy.reference`); the contract is stated in
+(:func:`oracle.reference`, ``book/oracle.py``); the contract is stated in
 :class:`lqrlib.IllConditionedWarning`.
 """
 
@@ -14,14 +14,13 @@ import numpy as np
 import pytest
 import torch
 
+import oracle
 from lqrlib import (
     LQR,
     IllConditionedWarning,
     LQRInputError,
     NotStabilizingError,
     SteinSolver,
-    accuracy,
-    conditioning,
     structured,
     systems,
 )
@@ -37,8 +36,8 @@ class TestNonNormalClosedLoops:
 
     @pytest.mark.parametrize("cond, seed", [(1e5, 2), (1e6, 3), (3e5, 4)])
     def test_schur_fallback_matches_mpmath(self, cond, seed):
-        lqr, K = accuracy.margin_system(0.05, cond=cond, n=3, m=1, seed=seed)
-        ref = accuracy.reference(lqr, K, dps=60)
+        lqr, K = oracle.margin_system(0.05, cond=cond, n=3, m=1, seed=seed)
+        ref = oracle.reference(lqr, K, dps=60)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
             pt = lqr.at(K)
@@ -94,8 +93,8 @@ class TestNonNormalClosedLoops:
             assert torch.autograd.gradgradcheck(f, (Am, Cm))
 
     def test_autograd_hessian_of_cost_on_schur_path(self):
-        lqr, K = accuracy.margin_system(0.05, cond=1e5, n=3, m=1, seed=2)
-        ref = accuracy.reference(lqr, K, dps=60)
+        lqr, K = oracle.margin_system(0.05, cond=1e5, n=3, m=1, seed=2)
+        ref = oracle.reference(lqr, K, dps=60)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", IllConditionedWarning)
             H = torch.autograd.functional.hessian(lambda k: lqr.cost(k.reshape(1, 3)), K.reshape(-1).clone())
@@ -108,7 +107,7 @@ class TestNonNormalClosedLoops:
     @pytest.mark.parametrize("rho, cond", [(1.0 + 1e-9, 1.0), (1.01, 1e5), (2.0, 1e5)])
     def test_refusals_agree_with_is_stabilizing(self, rho, cond):
         # (with cond(W) = 1e5 the eigenvalues themselves are only known to ~1e-6)
-        lqr, _ = accuracy.margin_system(0.05, cond=cond, n=3, m=1, seed=2)
+        lqr, _ = oracle.margin_system(0.05, cond=cond, n=3, m=1, seed=2)
         A = lqr.A * (rho / 0.95)
         bad = LQR(A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma)
         K = torch.zeros(1, 3, dtype=torch.float64)
@@ -135,14 +134,14 @@ class TestEigenbasisThreshold:
         A = np.array([[l1, c], [0.0, l2]])
         lqr = LQR(A, [[0.3], [1.0]], I2, [[1.0]], I2, I2, 0.9)
         K = np.zeros((1, 2))
-        ref = accuracy.reference(lqr, K)
+        ref = oracle.reference(lqr, K)
         cond_w = float(torch.linalg.cond(torch.linalg.eig(torch.as_tensor(A))[1]))
         assert 1e3 < cond_w < structured.COND_MAX  # below the float64 limit, far above float32's
-        errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
+        errs = oracle.relative_errors(lqr, K, ref, torch.float32)
         assert not errs["warned"] and errs["lambda_path"] == "directions"
         assert errs["hessian"] < 1e-5 and errs["hvp"] < 1e-5
         # Lambda itself (float32 takes the directional path here) ...
-        low = accuracy.in_dtype(lqr, torch.float32)  # the same problem in float32 (not fuzzed again)
+        low = oracle.in_dtype(lqr, torch.float32)  # the same problem in float32 (not fuzzed again)
         lam_ref = (ref["hessian"] - lqr.gauss_newton(K).numpy()) / 0.9
         assert rel(low.transition_term(torch.zeros(1, 2)), lam_ref) < 1e-5
         # ... while float64 still contracts in the eigenbasis (cond(W) < 1e4), accurately: a similarity
@@ -159,10 +158,10 @@ class TestIllConditionedWarning:
     @pytest.mark.parametrize("margin", [1e-1, 1e-3, 1e-5, 1e-7, 1e-9, 1e-11, 1e-13])
     def test_contract_float64(self, margin, cond):
         """No warning => relative error below 1e-6; a warning whenever the estimate says so."""
-        lqr, K = accuracy.margin_system(margin, cond=cond, n=3, m=1, seed=1)
-        ref = accuracy.reference(lqr, K, dps=60)
+        lqr, K = oracle.margin_system(margin, cond=cond, n=3, m=1, seed=1)
+        ref = oracle.reference(lqr, K, dps=60)
         try:
-            errs = accuracy.relative_errors(lqr, K, ref, torch.float64)
+            errs = oracle.relative_errors(lqr, K, ref, torch.float64)
         except NotStabilizingError:
             # the eigenvalues of a loop with cond(U) are known to about cond(U) eps: a margin below a
             # few dozen of that is within rounding of the boundary, where a refusal is honest
@@ -180,18 +179,18 @@ class TestIllConditionedWarning:
 
     @pytest.mark.parametrize("margin", [1e-1, 1e-2, 1e-3, 1e-4, 1e-6])
     def test_contract_float32(self, margin):
-        lqr, K = accuracy.margin_system(margin, cond=3.0, n=3, m=1, seed=2)
-        ref = accuracy.reference(lqr, K, dps=50)
+        lqr, K = oracle.margin_system(margin, cond=3.0, n=3, m=1, seed=2)
+        ref = oracle.reference(lqr, K, dps=50)
         if margin < 2 * stability_margin(3, torch.float32):
             # within a few float32 ulps of the boundary: lqrlib's one stability decision may refuse
             # (rho < 1 - 4 n eps is not resolvable there); if it evaluates, it must warn (below)
             try:
-                errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
+                errs = oracle.relative_errors(lqr, K, ref, torch.float32)
             except NotStabilizingError as err:
                 assert "expected < 1 - 4 n eps" in str(err)
                 return
         else:
-            errs = accuracy.relative_errors(lqr, K, ref, torch.float32)
+            errs = oracle.relative_errors(lqr, K, ref, torch.float32)
         warned = errs["warned"]
         worst = max(errs[k] for k in ("cost", "grad", "hessian", "hvp"))
         if not warned:
@@ -200,7 +199,7 @@ class TestIllConditionedWarning:
             assert warned
 
     def test_message(self):
-        lqr, K = accuracy.margin_system(1e-12, n=3, seed=1)
+        lqr, K = oracle.margin_system(1e-12, n=3, seed=1)
         match = r"relative error up to about .* in torch\.float64 \(bound 1e-06"
         with pytest.warns(IllConditionedWarning, match=match):
             lqr.cost(K)
@@ -227,7 +226,7 @@ class TestIllConditionedWarning:
                 assert ERROR_FACTOR * pt.stein.condition * 2.2e-16 < 1e-6
                 # the derivative estimates (issue 16) are below the bound too, with a margin
                 lam = float(torch.linalg.vector_norm(pt.transition_term))
-                est = conditioning.estimates(pt, lam_norm=lam)
+                est = pt.accuracy.estimates(lam_norm=lam)
                 assert max(est[k] for k in ("E", "grad", "hessian")) < 0.5 * warn_rtol(torch.float64)
 
 

@@ -1,6 +1,6 @@
 """The three tiers of the derivative estimates (issue 16) decide exactly as the full estimate would.
 
-:func:`lqrlib.conditioning.check` first asks tier 1 (the free sandwich on
+``pt.accuracy.check`` (:class:`lqrlib.conditioning.PointAccuracy`) first asks tier 1 (the free sandwich on
 bounds from norms and traces, no product), then tier 2 (the free sandwich
 on the products), then the four extra solves; it stops at the first tier
 that rules a warning out. That is sound only if each tier bounds the next
@@ -11,6 +11,7 @@ from above, so these tests check the chain
 on ordinary points and on the ill-conditioned families of issue 16, in
 float64 and float32; and the same for the two estimates of K*'s forward
 error. The margin 1e-9 allows for the rounding of the bounds themselves.
+And ``LQR(check_accuracy=False)`` turns the checks off without changing a value.
 """
 
 from __future__ import annotations
@@ -21,10 +22,11 @@ import numpy as np
 import pytest
 import torch
 
+import oracle
 from conftest import make_lqr, make_stabilizing_gain
-from lqrlib import LQR, accuracy, conditioning, structured, systems
+from lqrlib import LQR, IllConditionedWarning, LQRInputError, conditioning, systems
 from lqrlib.linalg import warn_rtol
-from numerics_helpers import recorded, slow_mode_system
+from numerics_helpers import no_warning, recorded, slow_mode_system
 
 ROUNDING = 1 - 1e-9
 WHAT = ("E", "grad", "hessian")
@@ -46,7 +48,7 @@ def _points():
     lqr, K = slow_mode_system(1e-8, singular_sigma=True)
     pts.append(("slow mode, singular Sigma", lqr, K))
     for margin in (1e-2, 1e-11):
-        lqr, K = accuracy.margin_system(margin, cond=10.0)
+        lqr, K = oracle.margin_system(margin, cond=10.0)
         pts.append((f"margin {margin:g}", lqr, K))
     lqr = make_lqr(5, 2, 3, dtype=torch.float32)
     pts.append(("random float32", lqr, make_stabilizing_gain(lqr, 3)))
@@ -62,21 +64,22 @@ def test_bounds_above_free_above_exact(name, lqr, K):
         pt = lqr.at(K)
         lam = float(torch.linalg.vector_norm(pt.transition_term.detach()))
         for scale in (0.0, 1.0, 1e3):  # tier 1 holds whatever |Lambda| is
-            free = conditioning.estimates(pt, exact=False, lam_norm=scale * lam)
-            exact = conditioning.estimates(pt, exact=True, lam_norm=scale * lam)
+            free = pt.accuracy.estimates(exact=False, lam_norm=scale * lam)
+            exact = pt.accuracy.estimates(exact=True, lam_norm=scale * lam)
             for what in WHAT:
-                tier1 = conditioning._relative_one(pt, what, "bounds", None)  # any |Lambda|
+                tier1 = pt.accuracy.relative(what, "bounds")  # any |Lambda|
                 assert tier1 >= ROUNDING * free[what], (what, tier1, free[what])
                 assert free[what] >= ROUNDING * exact[what], (what, free[what], exact[what])
 
 
 def test_tier_one_decides_alone_on_ordinary_points():
-    """The point of tier 1: on a well-conditioned problem no n^3 product is formed at all."""
+    """The point of tier 1: on a well-conditioned problem four norms rule every warning out."""
     lqr = make_lqr(8, 2, 0)
     pt = lqr.at(make_stabilizing_gain(lqr, 0))
-    pt.hessian  # noqa: B018 - runs the E, gradient and Hessian checks
-    assert "_conditioning_data" not in pt.__dict__
-    assert all(conditioning._relative_one(pt, w, "bounds", None) < 1e-6 for w in WHAT)
+    with no_warning():
+        pt.grad, pt.hessian  # noqa: B018 - run the E, gradient and Hessian checks
+    assert pt.accuracy.checked == set(WHAT) and not pt.accuracy.warned
+    assert all(pt.accuracy.relative(w, "bounds") < 1e-6 for w in WHAT)
 
 
 def test_singular_q_is_bounded_through_sigma():
@@ -85,13 +88,34 @@ def test_singular_q_is_bounded_through_sigma():
     Before Sigma is computed tier 1 cannot bound E (infinite); with Sigma it can.
     """
     lqr, K = slow_mode_system(1e-4)  # Q = O diag(0, 1, 1) O'
-    with recorded():
-        pt = lqr.at(K)
-        s = pt.lqr
-        pt.__dict__["E"] = structured.residual(s.R, s.B, pt.P, pt.Acl, pt.K, s.gamma)  # E without its check
-        assert conditioning._relative_one(pt, "E", "bounds", None) == math.inf
-        pt.Sigma  # noqa: B018
-        assert conditioning._relative_one(pt, "E", "bounds", None) < warn_rtol(lqr.dtype)
+    quiet = LQR(lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma, check_accuracy=False)
+    pt = quiet.at(K)
+    pt.E  # noqa: B018 - E alone (not checked: its check would compute Sigma)
+    assert "Sigma" not in vars(pt)
+    assert pt.accuracy.relative("E", "bounds") == math.inf
+    pt.Sigma  # noqa: B018
+    assert pt.accuracy.relative("E", "bounds") < warn_rtol(lqr.dtype)
+
+
+def test_check_accuracy_false_changes_no_value_and_warns_nothing():
+    lqr, K = slow_mode_system(1e-8)  # warns with the checks on
+    quiet = oracle.in_dtype(LQR(lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma,
+                                check_accuracy=False), torch.float64)  # the same data, and the copy keeps it
+    assert quiet.check_accuracy is False
+    with pytest.warns(IllConditionedWarning):
+        loud = oracle.in_dtype(lqr, torch.float64).at(K)
+        values = [loud.cost, loud.grad, loud.hessian, loud.hvp(torch.ones(3, dtype=torch.float64))]
+    with no_warning():
+        pt = quiet.at(K)
+        quiet_values = [pt.cost, pt.grad, pt.hessian, pt.hvp(torch.ones(3, dtype=torch.float64))]
+        for backend in ("structured", "kronecker"):
+            quiet.hessian(K, backend=backend)
+        quiet.optimal_gain()
+    for a, b in zip(values, quiet_values, strict=True):
+        assert torch.equal(a, b)
+    assert pt.accuracy.estimates()["grad"] > warn_rtol(torch.float64)  # the estimates still answer when asked
+    with pytest.raises(LQRInputError, match="check_accuracy must be True or False"):
+        LQR(lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma, check_accuracy=1)
 
 
 @pytest.mark.parametrize("make", [
@@ -107,15 +131,17 @@ def test_optimal_gain_free_bound_is_above_its_estimate(make):
     est = conditioning.gain_forward_error(lqr, K, P)
     q_Q = np.linalg.eigvalsh(lqr.Q.numpy())[0]
     for q in (None, q_Q):  # W_a <= P / lmin(Q + K'RK), and the looser P / lmin(Q)
-        free = conditioning._gain_error_free(lqr, K, P, q)
+        free = conditioning._gain_error_free(lqr, K, P, q)  # the free pre-check of check_optimal_gain
         assert free >= ROUNDING * est, (q, free, est)
 
 
 def test_weight_floors_are_the_smallest_eigenvalues_or_zero_at_rounding_level():
     lqr = make_lqr(5, 2, 7)
-    q, sm = conditioning.weight_floors(lqr)
+    w = conditioning.Weights(lqr)
+    q, sm = w.q, w.sm
     assert q == pytest.approx(float(np.linalg.eigvalsh(lqr.Q.numpy())[0]), rel=1e-12)
     assert sm == pytest.approx(float(np.linalg.eigvalsh(lqr.Sigma_eff.numpy())[0]), rel=1e-12)
     singular, _ = slow_mode_system(1e-4, singular_sigma=True)  # Q = Sigma0 = Sigma_w = O diag(0, 1, 1) O'
     # rounding leaves a tiny eigenvalue of either sign, which is no bound
-    assert conditioning.weight_floors(singular) == (0.0, 0.0)
+    w = conditioning.Weights(singular)
+    assert (w.q, w.sm) == (0.0, 0.0)

@@ -85,7 +85,7 @@ def _imports():
 
 def test_no_import_cycle():
     graph = _imports()
-    assert "lqrlib.accuracy" in graph and "lqrlib.lqr" in graph["lqrlib.accuracy"]  # the graph is read
+    assert "lqrlib.lqr" in graph and "lqrlib.conditioning" in graph["lqrlib.lqr"]  # the graph is read
     state, cycles = {}, []
 
     def visit(node, stack):

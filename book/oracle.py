@@ -1,10 +1,12 @@
-"""Accuracy harness: an mpmath oracle, test problems with a chosen margin, and error measurements.
+"""The accuracy oracle of the book and the tests: mpmath references, test problems, error measurements.
 
 :func:`reference` evaluates the paper's formulas (:mod:`lqrlib.kronecker`)
 in mpmath at 50+ digits, the oracle of the accuracy tests and of the book's
 accuracy chapter; :func:`margin_system` builds test problems with a chosen
-stability margin and eigenvector condition; :func:`relative_errors`
-measures lqrlib's float64/float32 errors against the oracle.
+stability margin and eigenvector condition; :func:`relative_errors` and
+:func:`contract_errors` measure lqrlib's float64/float32 errors against the
+oracle. Not part of lqrlib: ``import oracle`` from ``book/`` (the tests put
+it on ``sys.path``).
 """
 
 from __future__ import annotations
@@ -16,12 +18,9 @@ import mpmath
 import numpy as np
 import torch
 
-from . import conditioning, fuzz, structured
-from ._validation import check_positive_float, check_positive_int
-from .errors import IllConditionedWarning, LQRInputError, collect_ill_conditioned
-from .lqr import LQR
-
-__all__ = ["reference", "margin_system", "in_dtype", "relative_errors", "contract_errors"]
+from lqrlib import LQR, IllConditionedWarning, LQRInputError, fuzz, structured
+from lqrlib._validation import check_positive_float, check_positive_int
+from lqrlib.errors import collect_ill_conditioned
 
 
 def reference(lqr, K, dps=50):
@@ -206,11 +205,12 @@ def in_dtype(lqr, dtype):
     """The same problem with its data rounded to ``dtype`` (the problem :func:`relative_errors` evaluates).
 
     Rebuilt with the rounding fuzz suspended (:func:`lqrlib.fuzz.suspended`):
-    it is a copy of ``lqr``, not new data, so an mpmath reference of it is the
-    reference of what lqrlib evaluates.
+    it is a copy of ``lqr`` (its backend and ``check_accuracy`` too), not new
+    data, so an mpmath reference of it is the reference of what lqrlib evaluates.
     """
     with fuzz.suspended():
-        return LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma)
+        return LQR(*(x.to(dtype) for x in (lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w)), lqr.gamma,
+                   backend=lqr.backend, check_accuracy=lqr.check_accuracy)
 
 
 def _errors_at(pt, ref, low):
@@ -228,20 +228,21 @@ def _errors_at(pt, ref, low):
         "path": pt.stein.path,
     }
 
+
 def contract_errors(lqr, K, ref, dtype=torch.float64):
     """Errors of lqrlib at ``K`` as the contract measures them, next to their estimates.
 
     ``ref`` is the mpmath oracle's dict (:func:`reference`).
     The problem is rounded to ``dtype`` first. Each error is
-    ``|x - x_ref|_F`` divided by the contract's scale (:func:`lqrlib.conditioning.scales`, spectral
-    norms, computed by lqrlib; the cost's and P's own norm). Warnings are caught
+    ``|x - x_ref|_F`` divided by the contract's scale (``pt.accuracy.scales()``,
+    :meth:`lqrlib.conditioning.PointAccuracy.scales`, computed by lqrlib; the cost's own size). Warnings are caught
     and reported, not re-emitted.
 
     Returns
     -------
     dict
         ``cost``, ``grad``, ``hessian``, ``hvp`` (the all-ones direction) errors;
-        ``est_cost``, ``est_grad``, ``est_hessian`` (:func:`lqrlib.conditioning.estimates`, with
+        ``est_cost``, ``est_grad``, ``est_hessian`` (``pt.accuracy.estimates``, with
         ``|Lambda|``); ``plain_grad`` (relative to ``|grad_ref|``); ``condition``;
         ``warned``.
     """
@@ -259,8 +260,8 @@ def contract_errors(lqr, K, ref, dtype=torch.float64):
         ones = torch.ones(low.m * low.n, dtype=dtype)
         hv = pt.hvp(ones)
         lam = float(torch.linalg.vector_norm(pt.transition_term.detach().double()))
-        sc = conditioning.scales(pt)
-        est = conditioning.estimates(pt, lam_norm=lam)
+        sc = pt.accuracy.scales()
+        est = pt.accuracy.estimates(lam_norm=lam)
     warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)
     for w in caught:
         if not issubclass(w.category, IllConditionedWarning):

@@ -6,8 +6,8 @@
 Every timing is taken twice, interleaved, on the same data in one run: with
 the accuracy checks on (``LQR(..., check_accuracy=True)``, the library
 default) and off (``check_accuracy=False``: no estimate and no warning, the
-Stein solver's own check included); the ratio on / off of the medians is
-printed. The tasks:
+Stein solver's own check included), in adjacent pairs; the median of the
+pairs' ratios on / off is printed. The tasks:
 
   point   a fresh PolicyPoint's cost, gradient and exact Hessian (structured)
   hvp     a fresh PolicyPoint's gradient and four Hessian-vector products
@@ -56,23 +56,25 @@ def unchecked(lqr):
 
 
 def paired(fns, repeats, budget):
-    """Medians of ``fns[True]()`` (checks on) and ``fns[False]()`` (off), interleaved call by call.
+    """Medians of ``fns[True]()`` (checks on) and ``fns[False]()`` (off), and of their ratio, call by call.
 
-    At least ``repeats`` pairs, more for fast tasks (up to about ``budget``
-    seconds of calls, at most 1000 pairs): a 1 ms task needs hundreds of
-    pairs before its median ratio is steady to a few per cent on a loaded machine.
+    The two run in adjacent pairs (the order alternating from pair to pair),
+    and the ratio is the median of the pairs' ratios: on a shared machine the
+    load changes from second to second, and a pair sees the same load. At
+    least ``repeats`` pairs, more for fast tasks (up to about ``budget``
+    seconds of calls, at most 1000 pairs).
     """
-    on, off = [], []
     for flag in (True, False):  # warm-up of both
         t0 = time.perf_counter()
         fns[flag]()
     repeats = max(repeats, min(1000, int(budget / (2 * max(time.perf_counter() - t0, 1e-6)))))
-    for _ in range(repeats):
-        for flag, acc in ((True, on), (False, off)):
+    on, off = [], []
+    for i in range(repeats):
+        for flag in ((True, False) if i % 2 else (False, True)):
             t0 = time.perf_counter()
             fns[flag]()
-            acc.append(time.perf_counter() - t0)
-    return statistics.median(on), statistics.median(off)
+            (on if flag else off).append(time.perf_counter() - t0)
+    return statistics.median(on), statistics.median(off), statistics.median(a / b for a, b in zip(on, off))
 
 
 def tasks(lqr, K, kron):
@@ -128,9 +130,9 @@ def main():
         for task in checked:
             if args.quick and task == "kstar" and lqr.n > 32:
                 continue
-            on, off = paired({True: checked[task], False: quiet[task]}, reps, budget)
-            ratios["literal" if task == "kron" else "ordinary"].append(on / off)
-            rows.append([label, task, fmt(off), fmt(on), f"{on / off:.3f}"])
+            on, off, ratio = paired({True: checked[task], False: quiet[task]}, reps, budget)
+            ratios["literal" if task == "kron" else "ordinary"].append(ratio)
+            rows.append([label, task, fmt(off), fmt(on), f"{ratio:.3f}"])
     print()
     print(table(["problem", "task", "check_accuracy=False", "check_accuracy=True", "ratio"], rows))
     print()

@@ -293,26 +293,29 @@ class PointAccuracy:
         return self._bounds
 
     def first_order(self, tier):
-        """:class:`FirstOrder` at ``tier``: "bounds" (tier 1), "free" (tier 2) or "exact" (four solves)."""
+        """``(Sizes, FirstOrder)`` at ``tier``: "bounds" (tier 1), "free" (tier 2) or "exact" (four solves)."""
         d = self.sizes(tier)
         cached = self._first.get(tier)
         if cached is None or cached[0] is not d:
             W = _exact_factors(self.pt, self._residual()) if tier == "exact" else _free_factors(self.pt, d)
             cached = self._first[tier] = (d, _first_order(self.pt, W, d))
-        return cached[1]
+        return cached
 
     def relative(self, what, tier, lam_norm=None):
         """Estimated relative error of ``what`` at ``tier``; ``lam_norm=None``: the largest for any ``|Lambda|``.
 
         Numerators take upper bounds, scales lower ones; ``(a + b x) / (c + d x) <= max(a / c, b / d)``.
         """
-        q, d = self.first_order(tier), self.sizes(tier)
+        d, q = self.first_order(tier)
         g, f, (eps, tiny) = self.pt.lqr.gamma, ESTIMATE_FACTOR, _finfo(self.pt.lqr.dtype)
-        if what != "E" and not d.has_sigma:
+        if what == "E":
+            return f * q.E / max(d.sE_lo, tiny)
+        if not d.has_sigma:
             return math.inf
-        if what in ("cost", "E", "grad"):
-            return f * {"cost": q.condition * eps, "E": q.E / max(d.sE_lo, tiny),
-                        "grad": q.grad / max(d.sgrad_lo, tiny)}[what]
+        if what == "grad":
+            return f * q.grad / max(d.sgrad_lo, tiny)
+        if what == "cost":
+            return f * q.condition * eps
         sH = max(2 * d.nS * d.nG_lo, tiny)
         if lam_norm is None:
             return f * max((g * q.lam + q.hessian_gn) / sH, eps * q.condition)
@@ -341,7 +344,7 @@ class PointAccuracy:
         """
         tier, lam = ("exact" if exact else "free"), (0.0 if lam_norm is None else lam_norm)
         out = {w: self.relative(w, tier, lam) for w in ("cost", "E", "grad", "hessian")}
-        out["condition"] = self.first_order(tier).condition
+        out["condition"] = self.first_order(tier)[1].condition
         return out
 
     def check(self, what, E=None, lam_norm=None):

@@ -1,25 +1,19 @@
-"""First-order error estimates of the derivative quantities and of a Riccati gain.
+"""First-order error estimates behind the accuracy contract (:class:`lqrlib.IllConditionedWarning`).
 
-The contract is stated once, in :class:`lqrlib.IllConditionedWarning`. These
-estimates decide the warning for what is computed *from* the two Stein solves
-(the residual ``E``, so the natural and Gauss-Newton directions; the gradient;
-the Hessian and its products), owned by each point as ``pt.accuracy``
-(:class:`PointAccuracy`), and for ``K*`` (:func:`gain_forward_error`).
-``LQR(check_accuracy=False)`` turns them off.
-
-A rounding residual ``r`` of the solve for ``P`` is mapped by the positive
-operator ``T_adj^{-1}`` into ``-|r| W_a <= dP <= |r| W_a``, ``W_a =
-T_adj^{-1}(I)`` (``W_f = T^{-1}(I)`` for ``Sigma``). A slow mode that ``Q`` does
-not see has ``P v = 0`` but ``W_a`` of size ``1 / (1 - rho^2)`` along ``v``,
-where ``Sigma`` is large too: ``E Sigma`` can err like ``cond^2 eps``. Each
-first-order term is bounded by these sandwiches, ``|B' dP X| <= |r| |W_a^{1/2}
-B|_2 |W_a^{1/2} X|_2`` and ``|E dSigma| <= |r'| |E W_f E'|_2^{1/2}
-|W_f|_2^{1/2}`` (the directional solves of ``Lambda`` amplify the error of
-``E`` once more), relative to the terms that cancel
-(:meth:`PointAccuracy.scales`). A check stops at the first of three tiers,
-each an upper bound of the next, that rules a warning out: the free sandwich
-on four norms (:meth:`Sizes.bounded`), the same on two ``n^3`` products
-(:meth:`Sizes.computed_at`), and four extra Stein solves (:func:`_exact_factors`).
+For what is computed from the two Stein solves (``E``, so the natural and
+Gauss-Newton directions; the gradient; the Hessian and its products) each
+point owns them as ``pt.accuracy`` (:class:`PointAccuracy`); for ``K*``,
+:func:`gain_forward_error`. ``LQR(check_accuracy=False)`` turns them off.
+A rounding residual ``r`` of the solve for ``P`` gives ``-|r| W_a <= dP <=
+|r| W_a``, ``W_a = T_adj^{-1}(I)`` (``W_f = T^{-1}(I)`` for Sigma): a slow mode
+that Q does not see has ``P v = 0`` but ``W_a``, and Sigma, of size ``1 / (1 -
+rho^2)`` along ``v``, so ``E Sigma`` can err like ``cond^2 eps``. The sandwiches
+``|B' dP X| <= |r| |W_a^{1/2} B|_2 |W_a^{1/2} X|_2`` and ``|E dSigma| <= |r'|
+|E W_f E'|_2^{1/2} |W_f|_2^{1/2}`` bound each first-order term, relative to the
+terms that cancel (:meth:`PointAccuracy.scales`). A check stops at the first of
+three tiers, each an upper bound of the next, that rules a warning out: four
+norms (:meth:`Sizes.bounded`), two ``n^3`` products (:meth:`Sizes.computed_at`),
+four extra Stein solves (:func:`_exact_factors`).
 """
 
 from __future__ import annotations
@@ -27,8 +21,7 @@ from __future__ import annotations
 import functools
 import math
 import warnings
-from dataclasses import dataclass
-from typing import NamedTuple
+from collections import namedtuple
 
 import numpy as np
 import torch
@@ -97,12 +90,9 @@ def _root(c1, x1, c2, x2):
 
 
 class Weights:
-    """Constants of a system that the estimates use, computed once per system (``LQR._weights``).
-
-    ``q``, ``sm``: smallest eigenvalues of ``Q``, ``Sigma_eff`` (0 where zero up to rounding;
-    lower bounds on the right sides of Eqs 8 and 18); ``rmin``, ``rtop``: extreme eigenvalues
-    of ``R``; ``nRF``, ``nA``, ``nB``: Frobenius norms of R, A, B; ``trQ = tr Q``; ``BBt = B B'``.
-    """
+    """A system's constants for the estimates, computed once (``LQR._weights``): ``q``, ``sm`` the smallest
+    eigenvalues of Q and ``Sigma_eff`` (0 where rounding); ``rmin``, ``rtop`` R's extreme eigenvalues;
+    Frobenius norms ``nRF``, ``nA``, ``nB`` of R, A, B; ``trQ = tr Q``; ``BBt = B B'``."""
 
     def __init__(self, lqr):
         self.Q, self.R, self.eps = _np64(lqr.Q), _np64(lqr.R), _finfo(lqr.dtype)[0]
@@ -114,45 +104,24 @@ class Weights:
             self.BBt = lqr.B @ lqr.B.mT
 
 
-@dataclass(frozen=True)
-class Sizes:
-    """Norms and traces at a point that the error bounds take: upper bounds, and ``*_lo`` lower bounds.
+class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo trS tBPB tAPA tASPAS tESE "
+                               "sE sE_lo sgrad sgrad_lo")):
+    """Norms and traces at a point for the bounds: upper bounds, ``*_lo`` lower ones (tier 1), or values.
 
-    Frobenius norms ``nP``, ``nS`` (Sigma), ``nE``, ``nB``, ``nA`` (``A - BK``), ``nAS``
-    (``Acl Sigma``), ``nG``; ``trS = tr Sigma``; traces of PSD forms ``tBPB = tr(B'PB)``,
-    ``tAPA = tr(Acl'P Acl)``, ``tASPAS = tr(Sigma Acl'P Acl Sigma)``, ``tESE = <E Sigma, E>``;
-    the scales ``sE``, ``sgrad`` (:meth:`PointAccuracy.scales`). ``computed``: tier 2 (values),
-    else tier 1 (bounds); ``has_sigma``: False when only E is bounded (Sigma's terms infinite).
+    Frobenius norms ``nP``, ``nS`` (Sigma), ``nE``, ``nB``, ``nA`` (``A - BK``), ``nAS`` (``Acl Sigma``),
+    ``nG``; ``trS = tr Sigma``; ``tBPB = tr(B'PB)``, ``tAPA = tr(Acl'P Acl)``, ``tASPAS = tr(Sigma Acl'P
+    Acl Sigma)``, ``tESE = <E Sigma, E>``; the scales ``sE``, ``sgrad``. ``computed``: tier 2;
+    ``has_sigma``: False when only E is bounded.
     """
 
-    computed: bool
-    has_sigma: bool
-    nP: float
-    nS: float
-    nE: float
-    nB: float
-    nA: float
-    nAS: float
-    nG: float
-    nG_lo: float
-    trS: float
-    tBPB: float
-    tAPA: float
-    tASPAS: float
-    tESE: float
-    sE: float
-    sE_lo: float
-    sgrad: float
-    sgrad_lo: float
+    __slots__ = ()
 
     @classmethod
     def bounded(cls, pt, E, S):
-        """Tier 1, from ``|P|``, ``|E|``, ``|K|`` and ``|Sigma|`` if ``S`` is given (no product).
-
-        ``tr X <= n^{1/2} |X|``; ``tr(B'PB) <= |P| |B|^2``; ``tr(Acl'P Acl) <= (tr P - tr Q) /
-        gamma`` (Eq 8); ``|Acl| <= |A| + |B| |K|``; ``|B'P Acl| <= (tr(B'PB) tr(Acl'P Acl))^{1/2}``;
-        ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|, |E|)``; ``Sigma >= Sigma_eff``; ``|G| >= |R|``.
-        """
+        """Tier 1 from ``|P|``, ``|E|``, ``|K|`` (and ``|Sigma|``, ``S`` given): ``tr X <= n^{1/2} |X|``,
+        ``tr(B'PB) <= |P| |B|^2``, ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (Eq 8), ``|Acl| <= |A| + |B|
+        |K|``, ``|B'P Acl|^2 <= tr(B'PB) tr(Acl'P Acl)``, ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|,
+        |E|)``, ``Sigma >= Sigma_eff``, ``|G| >= |R|``."""
         g, w, n = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n
         rn = math.sqrt(n)
         nP, nE, nK = _norm(pt.P), _norm(E), _norm(pt.K)  # one reduction each: cheaper than stacking
@@ -170,12 +139,9 @@ class Sizes:
 
     @classmethod
     def computed_at(cls, pt, E):
-        """Tier 2, the values: two ``n^3`` products (``Acl Sigma``, ``P Acl Sigma``) and ``O(m n^2)``.
-
-        ``gamma B'P Acl = RK - E``, ``tr(B'PB) = <P, BB'>``, Eq 8's ``Acl'P Acl = (P - Q -
-        K'RK) / gamma``; each trace of a PSD form plus a bound on its own rounding (with
-        cancellation it may come out small or negative, and would bound nothing).
-        """
+        """Tier 2, values from two ``n^3`` products: ``gamma B'P Acl = RK - E``, ``tr(B'PB) = <P, BB'>``,
+        ``Acl'P Acl = (P - Q - K'RK) / gamma`` (Eq 8); each PSD trace plus its own rounding (with
+        cancellation it may come out small or negative, and would bound nothing)."""
         g, w, n = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n
         P, S, E, Acl, K, G = (_plain(x) for x in (pt.P, pt.Sigma, E, pt.Acl, pt.K, pt.G))
         RK = pt.lqr.R @ K
@@ -191,25 +157,17 @@ class Sizes:
                    tASPAS + rP * nAS**2, tESE + n * w.eps * nS * nE**2, sE, sE, sgrad, sgrad)
 
 
-class FirstOrder(NamedTuple):
+class FirstOrder(namedtuple("FirstOrder", "E grad lam hessian_gn condition")):
     """First-order absolute errors: ``E``, ``grad``, ``lam`` (Lambda's, per unit ``|V|``),
     ``hessian_gn`` (of ``2 Sigma kron G``); and ``condition = max(|W_a|, |W_f|)``."""
 
-    E: float
-    grad: float
-    lam: float
-    hessian_gn: float
-    condition: float
+    __slots__ = ()
 
 
 def _free_factors(pt, d):
-    """Sandwich factors ``(a, f, aB, aA, aAS, fE, fBAS)`` without a solve, from the sizes ``d``.
-
-    Factor by factor the smaller of ``W_a <= P / lmin(Q + K'RK)``, ``W_f <= Sigma /
-    lmin(Sigma_eff)`` (positive maps) and ``|W_a|, |W_f| <= tr(W_f) = tr(W_a) <= tr(Sigma) /
-    lmin(Sigma_eff)`` (adjoint operators; also ``|T^{-1}(B B')| <= tr(B' W_a B)``). Infinite
-    when ``Q + K'RK`` and ``Sigma_eff`` are both singular: the solves decide then.
-    """
+    """Sandwich factors ``(a, f, aB, aA, aAS, fE, fBAS)`` from the sizes ``d``, without a solve: the smaller
+    of ``W_a <= P / lmin(Q + K'RK)``, ``W_f <= Sigma / lmin(Sigma_eff)`` (positive maps) and ``|W| <= tr W_f
+    = tr W_a <= tr Sigma / lmin(Sigma_eff)`` (adjoints); infinite if both weights are singular."""
     w, inf = pt.lqr._weights, math.inf
     q = w.q
     if not q > 0 and d.computed:  # tier 1 takes lmin(Q) = 0 as it is (an upper bound still)
@@ -265,9 +223,8 @@ _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "grad
 class PointAccuracy:
     """The error estimates at one :class:`lqrlib.PolicyPoint` (``pt.accuracy``), each tier computed once.
 
-    :meth:`check` and :meth:`check_hvp` are the point's hooks (no-ops with
-    ``LQR(check_accuracy=False)``); :meth:`estimates` and :meth:`scales` compute on request.
-    ``checked``: the quantities judged so far; ``warned``: whether it warned (once per point).
+    :meth:`check`, :meth:`check_hvp`: the point's hooks (no-ops with ``LQR(check_accuracy=False)``);
+    ``checked``: the quantities judged; ``warned``: whether it warned (once per point).
     """
 
     def __init__(self, pt):
@@ -302,10 +259,8 @@ class PointAccuracy:
         return cached
 
     def relative(self, what, tier, lam_norm=None):
-        """Estimated relative error of ``what`` at ``tier``; ``lam_norm=None``: the largest for any ``|Lambda|``.
-
-        Numerators take upper bounds, scales lower ones; ``(a + b x) / (c + d x) <= max(a / c, b / d)``.
-        """
+        """Estimated relative error of ``what`` at ``tier``; ``lam_norm=None``: the largest for any ``|Lambda|``
+        (``(a + b x) / (c + d x) <= max(a / c, b / d)``)."""
         d, q = self.first_order(tier)
         g, f, (eps, tiny) = self.pt.lqr.gamma, ESTIMATE_FACTOR, _finfo(self.pt.lqr.dtype)
         if what == "E":
@@ -323,38 +278,26 @@ class PointAccuracy:
         return f * (g * q.lam + q.hessian_gn + lam_term) / (sH + g * lam_norm)
 
     def scales(self):
-        """Sizes of the terms that cancel, against which errors are measured (a dict).
-
-        ``E = R K - gamma B' P Acl`` and the gradient ``2 E Sigma`` vanish at K*: ``E`` is
-        ``|R K| + gamma |B' P Acl|``, ``grad`` is ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)``;
-        the Hessian is judged against ``hessian_gn + gamma |Lambda|``, ``hessian_gn = 2 |Sigma|
-        |G|`` (Frobenius norms). Far from K* each is within a small factor of the quantity's norm.
-        """
+        """Sizes of the terms that cancel, against which errors are measured (a dict, Frobenius norms):
+        ``E``: ``|R K| + gamma |B' P Acl|``; ``grad``: ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)``; the
+        Hessian's is ``hessian_gn + gamma |Lambda|``, ``hessian_gn = 2 |Sigma| |G|``."""
         d = self.sizes("free")
         return {"E": d.sE, "grad": d.sgrad, "hessian_gn": 2 * d.nS * d.nG}
 
     def estimates(self, exact=True, lam_norm=None):
-        """Estimated relative errors at the point, relative to :meth:`scales` (a dict).
-
-        ``cost`` (``ESTIMATE_FACTOR cond eps``; also P and Sigma), ``E`` (also the natural and
-        Gauss-Newton directions), ``grad``, ``hessian`` (also its products and the Newton
-        direction), and ``condition``. ``exact=False``: the free sandwich only (an upper bound,
-        no solve; infinite when Q and ``Sigma_eff`` are singular). ``lam_norm``: ``|Lambda|_F``
-        if known (it enters the Hessian's scale; 0, the default, is conservative).
-        """
+        """Estimated relative errors (to :meth:`scales`), a dict: ``cost`` (also P, Sigma), ``E`` (also the
+        natural and Gauss-Newton directions), ``grad``, ``hessian`` (also its products, the Newton
+        direction), ``condition``. ``exact=False``: the free sandwich (an upper bound, no solve);
+        ``lam_norm``: ``|Lambda|_F`` if known (0, the default, is conservative)."""
         tier, lam = ("exact" if exact else "free"), (0.0 if lam_norm is None else lam_norm)
         out = {w: self.relative(w, tier, lam) for w in ("cost", "E", "grad", "hessian")}
         out["condition"] = self.first_order(tier)[1].condition
         return out
 
     def check(self, what, E=None, lam_norm=None):
-        """Warn once per point if ``estimates()[what]`` exceeds the bound (:class:`lqrlib.IllConditionedWarning`).
-
-        The tiers in turn, free sandwich first; the first that rules a warning out decides.
-        ``E``: the residual, from E's own check. ``lam_norm`` (``|Lambda|_F``, for the Hessian)
-        may be a function, called only when no bound for any ``|Lambda|`` decides; when it
-        returns None (not known yet), the check is left for a later call.
-        """
+        """Warn once per point if ``estimates()[what]`` exceeds the bound, the first tier that rules it out
+        deciding. ``E``: the residual, from E's own check; ``lam_norm`` (``|Lambda|_F``) may be a function,
+        called only if no bound for any ``|Lambda|`` decides (None: not known yet, checked later)."""
         if E is not None:
             self._E = E
         if not self.enabled or what in self.checked or self.warned:
@@ -408,14 +351,12 @@ def row_scaling(lqr):
 def gain_forward_error(lqr, K, P):
     """Estimated relative forward error ``|dK| / |K|`` of a Riccati gain ``K`` with value matrix ``P``.
 
-    The Riccati residual cannot judge ``K*`` when its closed loop is slow: a rounding
-    ``eps D Z D`` of the equation (``D = diag(P_ii)^(1/2)``) moves P by ``dP = T*^{-1}(eps D Z
-    D)`` (the Stein operator at ``K*`` is the Riccati map's derivative there) and K by ``dK =
-    G^{-1} gamma B' dP (A - B K*)``. ``Z``: three random symmetric samples, ``|Z|_2 = 1``, fixed
-    seed (small-sample statistical condition estimation, Kenney and Laub 1994; a sandwich bound
-    would be off by ``cond^(1/2)`` for a slow mode that B does not reach). Returns ``ESTIMATE_FACTOR
-    max |dK|`` over ``max(|K|, |G^{-1} gamma B' P A|)``; when the rows of B differ in scale by
-    ``2^10`` or more, the smaller of this and the same in the coordinates of :func:`row_scaling`.
+    The residual cannot judge a slow ``K*``: a rounding ``eps D Z D`` (``D = diag(P_ii)^(1/2)``) moves
+    P by ``T*^{-1}(eps D Z D)`` (``T*``, the Stein operator at K*, is the Riccati map's derivative)
+    and K by ``dK = G^{-1} gamma B' dP (A - B K*)``; ``Z``: three random symmetric samples, fixed seed
+    (statistical condition estimation, Kenney and Laub 1994). ``ESTIMATE_FACTOR max |dK| / max(|K|,
+    |G^{-1} gamma B' P A|)``; with rows of B ``2^10`` apart, the smaller of it and its value after
+    :func:`row_scaling`.
     """
     t = row_scaling(lqr)
     A, B, K, P = lqr.A, lqr.B, K.detach(), P.detach()
@@ -449,13 +390,9 @@ def _gain_error(lqr, A, B, K, P, samples=3):
 
 
 def _gain_error_free(lqr, K, P, q=None):
-    """An upper bound of :func:`_gain_error` without a solve, for any ``0 < q <= lmin(Q + K'RK)``.
-
-    ``|B' dP Acl| <= eps max_i P_ii (tr(B'PB) tr(Acl'P Acl))^{1/2} / q`` (``W_a <= P / q``) and
-    ``G >= R``; at a Riccati gain Eq 8 gives ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (plus
-    ``eps^(1/2) tr P``, more than the residual :func:`lqrlib.riccati.optimal_gain` accepts).
-    ``q`` defaults to ``lmin(Q + K'RK)`` (0 where zero up to rounding: infinite then).
-    """
+    """An upper bound of :func:`_gain_error` without a solve, for ``0 < q <= lmin(Q + K'RK)`` (the default):
+    ``|B' dP Acl| <= eps max_i P_ii (tr(B'PB) tr(Acl'P Acl))^{1/2} / q``, ``G >= R``, and at a Riccati gain
+    ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` plus ``eps^(1/2) tr P`` (more than its accepted residual)."""
     g, w, (eps, tiny) = lqr.gamma, lqr._weights, _finfo(lqr.dtype)
     K, P = _plain(K), _plain(P)
     terms = [P.trace(), P.diagonal().abs().max(), _dot(lqr.B, P @ lqr.B), _vn(K)]  # one pass, one transfer

@@ -318,12 +318,16 @@ class PolicyPoint:
     @cached_property
     def P(self):
         """Value matrix, Eq 8."""
-        return self._impl.value_matrix(self)
+        P = self._impl.value_matrix(self)
+        self.accuracy.check_value("P", P)  # issue 26 hook: P (and the cost) asked alone are judged too
+        return P
 
     @cached_property
     def Sigma(self):
         """Discounted state covariance, Eq 18."""
-        return self._impl.state_covariance(self)
+        Sigma = self._impl.state_covariance(self)
+        self.accuracy.check_value("Sigma", Sigma)  # issue 26 hook
+        return Sigma
 
     @cached_property
     def cost(self):

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from .errors import IllConditionedWarning, NotStabilizingError
-from .linalg import ERROR_FACTOR, SteinSolver, _user_stacklevel, warn_rtol
+from .linalg import SteinSolver, _user_stacklevel, warn_rtol
 
 #: Safety factor on the first-order bounds: it covers the rounding of the solves
 #: themselves, as :data:`lqrlib.linalg.ERROR_FACTOR` does for P and Sigma.
@@ -117,24 +117,24 @@ class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo 
     __slots__ = ()
 
     @classmethod
-    def bounded(cls, pt, E, nP, nS):
-        """Tier 1 from ``|P| = nP``, ``|E|``, ``|K|`` (and ``|Sigma| = nS``, if not None): ``tr X <= n^{1/2} |X|``,
+    def bounded(cls, pt, E, S):
+        """Tier 1 from ``|P|``, ``|E|``, ``|K|`` (and ``|Sigma|``, ``S`` given): ``tr X <= n^{1/2} |X|``,
         ``tr(B'PB) <= |P| |B|^2``, ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (Eq 8), ``|Acl| <= |A| + |B|
         |K|``, ``|B'P Acl|^2 <= tr(B'PB) tr(Acl'P Acl)``, ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|,
         |E|)``, ``Sigma >= Sigma_eff``, ``|G| >= |R|``."""
         g, w, n = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n
         rn = math.sqrt(n)
-        nE, nK = _norm(E), _norm(pt.K)  # one reduction each: cheaper than stacking
+        nP, nE, nK = _norm(pt.P), _norm(E), _norm(pt.K)  # one reduction each: cheaper than stacking
         tBPB = nP * w.nB**2
         tAPA = (max(rn * nP - w.trQ, 0.0) + n * w.eps * (rn * nP + w.trQ)) / g  # plus its own rounding
         nA, sE, sE_lo = w.nA + w.nB * nK, w.rtop * nK + g * math.sqrt(tBPB * tAPA), max(w.rmin * nK, nE)
-        has_sigma = nS is not None
-        if not has_sigma:  # E only: Sigma's terms unbounded (their branch of each sandwich unused)
+        if S is None:  # E only: Sigma's terms unbounded (their branch of each sandwich unused)
             nS, nAS, trS, tASPAS, tESE, sgrad, sgrad_lo = (math.inf,) * 6 + (0.0,)
         else:
+            nS = _norm(S)
             nAS, trS, tASPAS, tESE, sgrad, sgrad_lo = (
                 nA * nS, rn * nS, nS**2 * tAPA, nS * nE**2, 2 * nS * sE, 2 * w.sm * sE_lo)
-        return cls(False, has_sigma, nP, nS, nE, w.nB, nA, nAS, w.nRF + g * tBPB, w.nRF, trS,
+        return cls(False, S is not None, nP, nS, nE, w.nB, nA, nAS, w.nRF + g * tBPB, w.nRF, trS,
                    tBPB, tAPA, tASPAS, tESE, sE, sE_lo, sgrad, sgrad_lo)
 
     @classmethod
@@ -180,24 +180,23 @@ def _free_factors(pt, d):
             _root(cf, d.tESE, tW, d.nE**2), min(_times(cf, d.nS * d.nB * d.nAS), aB * aAS))
 
 
-def _solve(stein, X, adjoint):
-    """A Stein solve with the powers (or Schur factors) at hand: no graph, not watched by the solver's check."""
-    with torch.no_grad():
-        if stein.powers is None:
-            return stein._factors.solve(X, adjoint)
-        for F in stein.powers:
-            X = X + (F.mT @ X @ F if adjoint else F @ X @ F.mT)
-        return X
-
-
 def _exact_factors(pt, E):
-    """The factors of :func:`_free_factors` from four extra Stein solves."""
-    s = pt.lqr
+    """The factors of :func:`_free_factors` from four extra Stein solves (powers or Schur factors at hand)."""
+    s, stein = pt.lqr, pt.stein
     B, Acl, E, S = (x.detach() for x in (s.B, pt.Acl, E, pt.Sigma))
     AS = Acl @ S
     eye = torch.eye(s.n, dtype=s.dtype, device=s.device)
-    Wf, WB, WX = _solve(pt.stein, torch.stack([eye, B @ B.mT, AS @ AS.mT]), adjoint=False)
-    Wa = _solve(pt.stein, eye, adjoint=True)
+
+    def solve(X, adjoint):  # no graph, and not watched by the solver's own check
+        with torch.no_grad():
+            if stein.powers is None:
+                return stein._factors.solve(X, adjoint)
+            for F in stein.powers:
+                X = X + (F.mT @ X @ F if adjoint else F @ X @ F.mT)
+            return X
+
+    Wf, WB, WX = solve(torch.stack([eye, B @ B.mT, AS @ AS.mT]), adjoint=False)
+    Wa = solve(eye, adjoint=True)
     return (_n2((Wa + Wa.mT) / 2), _n2((Wf + Wf.mT) / 2), _root_top(B.mT @ Wa @ B), _root_top(Acl.mT @ Wa @ Acl),
             _root_top(AS.mT @ Wa @ AS), _root_top(E @ Wf @ E.mT), math.sqrt(_n2(WB) * _n2(WX)))
 
@@ -218,15 +217,14 @@ def _first_order(pt, W, d):
 
 
 _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "gradient",
-          "hessian": "Hessian (its products, Newton direction)", "P": "value matrix P (and the cost)",
-          "Sigma": "state covariance Sigma"}
+          "hessian": "Hessian (its products, Newton direction)"}
 
 
 class PointAccuracy:
     """The error estimates at one :class:`lqrlib.PolicyPoint` (``pt.accuracy``), each tier computed once.
 
     :meth:`check`, :meth:`check_hvp`: the point's hooks (no-ops with ``LQR(check_accuracy=False)``);
-    ``checked``: the quantities judged; ``warned``: whether a derivative warned (once per point).
+    ``checked``: the quantities judged; ``warned``: whether it warned (once per point).
     """
 
     def __init__(self, pt):
@@ -235,12 +233,6 @@ class PointAccuracy:
         self._E = None  # the residual, handed over by E's own check (the point stores it after)
         self._bounds = self._sizes = None
         self._first = {}  # tier -> (its Sizes, FirstOrder)
-        self._fro = {}  # "P", "Sigma" -> Frobenius norm, once
-
-    def _norm_of(self, what):
-        if what not in self._fro:
-            self._fro[what] = _norm(getattr(self.pt, what))
-        return self._fro[what]
 
     def _residual(self):
         return self._E if self._E is not None else self.pt.E  # asking the point runs E's check first
@@ -252,9 +244,9 @@ class PointAccuracy:
             if self._sizes is None:
                 self._sizes = Sizes.computed_at(self.pt, E)
             return self._sizes
-        has_sigma = "Sigma" in vars(self.pt)  # the point's Sigma if it has one (not forced)
-        if self._bounds is None or self._bounds.has_sigma != has_sigma:
-            self._bounds = Sizes.bounded(self.pt, E, self._norm_of("P"), self._norm_of("Sigma") if has_sigma else None)
+        S = vars(self.pt).get("Sigma")  # the point's Sigma if it has one (not forced)
+        if self._bounds is None or self._bounds.has_sigma != (S is not None):
+            self._bounds = Sizes.bounded(self.pt, E, S)
         return self._bounds
 
     def first_order(self, tier):
@@ -325,7 +317,7 @@ class PointAccuracy:
         est = self.estimates(exact=True, lam_norm=lam)
         if est[what] > bound:
             self.warned = True
-            over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in ("E", "grad", "hessian") if est[k] > bound)
+            over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in _NAMES if est[k] > bound)
             warnings.warn(
                 f"ill-conditioned problem: at this K the estimated relative errors in {self.pt.lqr.dtype} are: "
                 f"{over} (bound {bound:g}; first-order estimates with the Stein condition {est['condition']:.3g} "
@@ -334,53 +326,6 @@ class PointAccuracy:
                 IllConditionedWarning,
                 stacklevel=_user_stacklevel(),
             )
-
-    def _condition_bounds(self, what):
-        """Upper bounds of ``|W_a|_2`` (``what="P"``) or ``|W_f|_2`` (``"Sigma"``), cheapest first, exact last.
-
-        ``X = T^{-1}(C) >= lmin(C) W`` (a positive map) and ``|W| <= tr W_a = tr W_f <= n^{1/2} |X| / lmin(C)``
-        for either solve, with ``lmin(Q + K'RK) >= lmin(Q)``.
-        """
-        pt, w, rn = self.pt, self.pt.lqr._weights, math.sqrt(self.pt.lqr.n)
-        other, own_floor, other_floor = ("Sigma", w.q, w.sm) if what == "P" else ("P", w.sm, w.q)
-        if own_floor > 0:
-            yield self._norm_of(what) / own_floor
-        if other in vars(pt) and other_floor > 0:
-            yield rn * self._norm_of(other) / other_floor
-        if what == "P":
-            K = _np64(pt.K)
-            q = _lmin(w.Q + K.T @ w.R @ K, w.eps)
-            if q > 0:
-                yield self._norm_of("P") / q
-            eye = torch.eye(pt.lqr.n, dtype=pt.lqr.dtype, device=pt.lqr.device)
-            yield _n2((lambda W: (W + W.mT) / 2)(_solve(pt.stein, eye, adjoint=True)))
-        else:
-            yield pt.stein.condition
-
-    def check_value(self, what, X):
-        """Warn if P (``what="P"``; also the cost) or Sigma (``X``) may miss the bound, asked alone or not.
-
-        The estimate is ``ESTIMATE_FACTOR eps |W|_2``, ``W = T^{-1}(I)`` of its own solve, whatever its
-        right-hand side (the solver's own watch sees only that one: a slow mode that Q or ``Sigma_eff``
-        does not see escapes it). The literal path's LU has judged both (:func:`lqrlib.kronecker.checked_solve`).
-        """
-        if not self.enabled or what in self.checked or self.pt.backend != "structured":
-            return
-        self.checked.add(what)
-        self._fro[what] = _norm(X)
-        bound, f, stein = warn_rtol(self.pt.lqr.dtype), ESTIMATE_FACTOR * self.pt.lqr._weights.eps, self.pt.stein
-        if stein.path == "schur" or ERROR_FACTOR * stein.amplification * self.pt.lqr._weights.eps > bound:
-            return  # the solver has judged its exact condition, or its watch has warned
-        for c in self._condition_bounds(what):
-            if f * c <= bound:
-                return
-        warnings.warn(
-            f"ill-conditioned problem: at this K the estimated relative error in {self.pt.lqr.dtype} of the "
-            f"{_NAMES[what]} is {f * c:.2g} (bound {bound:g}; ESTIMATE_FACTOR eps |T^(-1)(I)|, the condition "
-            f"{c:.3g} of its Stein solve; the contract is stated in lqrlib.IllConditionedWarning)",
-            IllConditionedWarning,
-            stacklevel=_user_stacklevel(),
-        )
 
     def check_hvp(self, V, HV):
         """:meth:`check` of the Hessian from products ``HV = (H + gamma Lambda) V`` (``(..., m, n)``):

@@ -318,16 +318,12 @@ class PolicyPoint:
     @cached_property
     def P(self):
         """Value matrix, Eq 8."""
-        P = self._impl.value_matrix(self)
-        self.accuracy.check_value("P", P)  # issue 26 hook: P (and the cost) asked alone are judged too
-        return P
+        return self._impl.value_matrix(self)
 
     @cached_property
     def Sigma(self):
         """Discounted state covariance, Eq 18."""
-        Sigma = self._impl.state_covariance(self)
-        self.accuracy.check_value("Sigma", Sigma)  # issue 26 hook
-        return Sigma
+        return self._impl.state_covariance(self)
 
     @cached_property
     def cost(self):

@@ -20,6 +20,12 @@ from . import kronecker, structured
 from .linalg import unvec, vec
 
 
+def _floor(pt, name):
+    """``(rhs_min, check)`` of a literal solve: the weight's floor, when the point checks accuracy."""
+    lqr = pt.lqr
+    return (getattr(lqr._weights, name), True) if lqr.check_accuracy else (0.0, False)
+
+
 def _kronecker_hvp(pt, V):
     m, n = pt.lqr.m, pt.lqr.n
     return unvec(vec(V) @ pt.hessian.mT, m, n)
@@ -41,10 +47,10 @@ STRUCTURED = SimpleNamespace(
 KRONECKER = SimpleNamespace(
     name="kronecker",
     value_matrix=lambda pt: kronecker.value_matrix(
-        pt.Acl, pt.lqr.Q, pt.lqr.R, pt.K, pt.lqr.gamma, pt.lqr.check_accuracy
+        pt.Acl, pt.lqr.Q, pt.lqr.R, pt.K, pt.lqr.gamma, *_floor(pt, "q")
     ),
     state_covariance=lambda pt: kronecker.state_covariance(
-        pt.Acl, pt.lqr.Sigma_eff, pt.lqr.gamma, pt.lqr.check_accuracy
+        pt.Acl, pt.lqr.Sigma_eff, pt.lqr.gamma, *_floor(pt, "sm")
     ),
     gauss_newton=lambda pt: kronecker.gauss_newton(pt.Sigma, pt.lqr.R, pt.lqr.B, pt.P, pt.lqr.gamma),
     transition_term=lambda pt: kronecker.transition_term(pt.Acl, pt.lqr.B, pt.Sigma, pt.E, pt.lqr.gamma),

@@ -15,7 +15,6 @@ paths is the book's (``book/oracle.py``).
 
 from __future__ import annotations
 
-import functools
 import math
 import warnings
 
@@ -42,36 +41,32 @@ def _stein_operator(M, gamma):
     return eye - gamma * kron(M, M)
 
 
-def checked_solve(T, rhs, what="the Kronecker solve", check=True):
-    """``T^{-1} rhs`` by LU and, with ``check``, the condition ``|T^{-1}(I)|_2`` in the same solve.
+def checked_solve(T, rhs, what="the Kronecker solve", rhs_min=0.0, check=True):
+    """``T^{-1} rhs`` by LU, and (``check``) the condition ``|T^{-1}(I)|_2`` from the same factors.
 
     ``T = I - gamma (M kron M)`` is a positive map, so its norm on symmetric
-    matrices is ``|T^{-1}(I)|_2`` exactly: ``vec(I)`` is solved as one more
-    column with the same factors (its Frobenius norm, an upper bound, decides
-    first). Warns (:class:`lqrlib.IllConditionedWarning`) when ``ERROR_FACTOR *
-    cond * eps`` exceeds :func:`lqrlib.linalg.warn_rtol`, as
-    :class:`lqrlib.SteinSolver` does.
+    matrices is ``|T^{-1}(I)|_2`` exactly: one more solve, of ``vec(I)`` (its
+    Frobenius norm, an upper bound, decides first). Warns
+    (:class:`lqrlib.IllConditionedWarning`) when ``ERROR_FACTOR * cond * eps``
+    exceeds :func:`lqrlib.linalg.warn_rtol`, as :class:`lqrlib.SteinSolver`
+    does. ``rhs_min``, a lower bound on ``lmin`` of the symmetric matrix
+    ``unvec(rhs)`` (0 if unknown), may spare that solve: ``T^{-1}(I) <=
+    T^{-1}(C) / rhs_min``.
     """
-    cols = rhs if rhs.dim() == 2 else rhs.unsqueeze(-1)
-    if check:
-        cols = torch.cat([cols, _vec_eye(math.isqrt(T.shape[0]), T.dtype, T.device)], dim=1)
-    X = torch.linalg.lu_solve(*torch.linalg.lu_factor(T), cols)
-    if check:
-        X, w = X[:, :-1], X[:, -1].detach()
-        _check_condition(w, what)
-    return X if rhs.dim() == 2 else X.squeeze(-1)
-
-
-@functools.cache
-def _vec_eye(n, dtype, device):
-    return torch.eye(n, dtype=dtype, device=device).reshape(n * n, 1)
-
-
-def _check_condition(w, what):
-    n, eps, bound = math.isqrt(w.shape[0]), torch.finfo(w.dtype).eps, warn_rtol(w.dtype)
+    LU, piv = torch.linalg.lu_factor(T)
+    X = torch.linalg.lu_solve(LU, piv, rhs if rhs.dim() == 2 else rhs.unsqueeze(-1))
+    X = X if rhs.dim() == 2 else X.squeeze(-1)
+    eps, bound = torch.finfo(T.dtype).eps, warn_rtol(T.dtype)
+    if not check or (rhs_min > 0 and ERROR_FACTOR * float(torch.linalg.vector_norm(X.detach())) / rhs_min * eps
+                     <= bound):
+        return X
+    n = math.isqrt(T.shape[0])
+    with torch.no_grad():
+        eye = torch.eye(n, dtype=T.dtype, device=T.device).reshape(n * n, 1)
+        w = torch.linalg.lu_solve(LU.detach(), piv, eye).squeeze(-1)
     # |W|_F >= lmax((W + W')/2), and finite only if every entry is
     if ERROR_FACTOR * float(torch.linalg.vector_norm(w)) * eps <= bound:
-        return
+        return X
     W = unvec(w, n, n).cpu().double().numpy()
     cond = float(np.linalg.eigvalsh((W + W.T) / 2)[-1]) if np.all(np.isfinite(W)) else math.inf
     cond = cond if math.isfinite(cond) else math.inf
@@ -79,30 +74,33 @@ def _check_condition(w, what):
         warnings.warn(
             f"ill-conditioned problem: {what} (an LU of order n^2) has condition at least {cond:.3g} "
             f"(|T^(-1)(I)|, from its LU factors), so results may carry a relative error up to about "
-            f"{ERROR_FACTOR * cond * eps:.2g} in {w.dtype} (bound {bound:g})",
+            f"{ERROR_FACTOR * cond * eps:.2g} in {T.dtype} (bound {bound:g})",
             IllConditionedWarning,
             stacklevel=_user_stacklevel(),
         )
+    return X
 
 
-def value_matrix(Acl, Q, R, K, gamma, check=True):
+def value_matrix(Acl, Q, R, K, gamma, rhs_min=0.0, check=True):
     """Eq 8: ``vec P = (I - gamma Acl' kron Acl')^{-1} vec(Q + K'RK)``.
 
-    ``check``: estimate the solve's condition and warn (:func:`checked_solve`).
+    ``rhs_min``: a lower bound on ``lmin(Q + K'RK)`` if known (``lmin(Q)``
+    will do), which may spare :func:`checked_solve` its extra solve; ``check``:
+    estimate the condition and warn.
     """
     n = Acl.shape[0]
     T = _stein_operator(Acl.mT, gamma)
-    return unvec(checked_solve(T, vec(Q + K.mT @ R @ K), "Eq 8's solve", check), n, n)
+    return unvec(checked_solve(T, vec(Q + K.mT @ R @ K), "Eq 8's solve", rhs_min, check), n, n)
 
 
-def state_covariance(Acl, Sigma_eff, gamma, check=True):
+def state_covariance(Acl, Sigma_eff, gamma, rhs_min=0.0, check=True):
     """Eq 18: ``vec Sigma = (I - gamma Acl kron Acl)^{-1} vec(Sigma0 + gamma/(1-gamma) Sigma_w)``.
 
-    ``check`` as in :func:`value_matrix`.
+    ``rhs_min`` (a lower bound on ``lmin(Sigma_eff)``) and ``check`` as in :func:`value_matrix`.
     """
     n = Acl.shape[0]
     T = _stein_operator(Acl, gamma)
-    return unvec(checked_solve(T, vec(Sigma_eff), "Eq 18's solve", check), n, n)
+    return unvec(checked_solve(T, vec(Sigma_eff), "Eq 18's solve", rhs_min, check), n, n)
 
 
 def gauss_newton(Sigma, R, B, P, gamma):

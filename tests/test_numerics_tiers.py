@@ -24,7 +24,7 @@ import torch
 
 import oracle
 from conftest import make_lqr, make_stabilizing_gain
-from lqrlib import LQR, IllConditionedWarning, LQRInputError, conditioning, systems
+from lqrlib import LQR, IllConditionedWarning, LQRInputError, conditioning, fuzz, systems
 from lqrlib.linalg import warn_rtol
 from numerics_helpers import no_warning, recorded, slow_mode_system
 
@@ -99,11 +99,11 @@ def test_singular_q_is_bounded_through_sigma():
 
 def test_check_accuracy_false_changes_no_value_and_warns_nothing():
     lqr, K = slow_mode_system(1e-8)  # warns with the checks on
-    quiet = oracle.in_dtype(LQR(lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma,
-                                check_accuracy=False), torch.float64)  # the same data, and the copy keeps it
-    assert quiet.check_accuracy is False
+    with fuzz.suspended():  # the same data
+        quiet = LQR(lqr.A, lqr.B, lqr.Q, lqr.R, lqr.Sigma0, lqr.Sigma_w, lqr.gamma, check_accuracy=False)
+    assert oracle.in_dtype(quiet, torch.float64).check_accuracy is False  # a copy keeps it
     with pytest.warns(IllConditionedWarning):
-        loud = oracle.in_dtype(lqr, torch.float64).at(K)
+        loud = lqr.at(K)
         values = [loud.cost, loud.grad, loud.hessian, loud.hvp(torch.ones(3, dtype=torch.float64))]
     with no_warning():
         pt = quiet.at(K)

@@ -104,10 +104,10 @@ def test_check_accuracy_false_changes_no_value_and_warns_nothing():
     assert oracle.in_dtype(quiet, torch.float64).check_accuracy is False  # a copy keeps it
     with pytest.warns(IllConditionedWarning):
         loud = lqr.at(K)
-        values = [loud.cost, loud.grad, loud.hessian, loud.hvp(torch.ones(3, dtype=torch.float64))]
+        values = [loud.cost, loud.grad, loud.hessian, loud.hvp(torch.ones(1, 3, dtype=torch.float64))]
     with no_warning():
         pt = quiet.at(K)
-        quiet_values = [pt.cost, pt.grad, pt.hessian, pt.hvp(torch.ones(3, dtype=torch.float64))]
+        quiet_values = [pt.cost, pt.grad, pt.hessian, pt.hvp(torch.ones(1, 3, dtype=torch.float64))]
         for backend in ("structured", "kronecker"):
             quiet.hessian(K, backend=backend)
         quiet.optimal_gain()

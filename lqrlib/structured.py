@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import torch
 
+from .errors import LQRInputError
 from .linalg import kron, unvec, vec, warn_rtol
 
 #: Largest eigenvector condition number for which the eigenbasis contraction
@@ -70,10 +71,12 @@ def _eigenbasis(Acl, gamma, stein, cond_max=COND_MAX):
     taken, which is ``hvp`` itself, so ``H @ v`` and ``hvp(v)`` agree.
     """
     lam, U = torch.linalg.eig(Acl)
+    omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])
+    if cond_max is None:  # forced
+        return lam, U, omega
     cond_u = float(torch.linalg.cond(U.detach()))  # detached: a condition number needs no graph
     if not cond_u <= cond_limit(Acl.dtype, cond_max):
         return None
-    omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])
     est = EIG_ERROR_FACTOR * cond_u * float(omega.detach().abs().max()) * torch.finfo(Acl.dtype).eps
     if est > 1e-3 * warn_rtol(Acl.dtype) and est > stein.error_estimate():
         return None
@@ -150,7 +153,7 @@ def _transition_by_directions(stein, B, Acl, Sigma, E, gamma):
     return _sym(cols.mT)
 
 
-def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
+def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX, path="auto"):
     """Lambda of Eqs 21-23 as an ``mn x mn`` matrix, in ``O(m^2 n^3)``.
 
     With ``Acl = U diag(lam) U^{-1}``, ``beta_k = U^{-1} b_k``,
@@ -162,7 +165,8 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     terms come from ``dP`` and its transpose. Falls back to batched
     directional solves when ``cond(U) > cond_limit(dtype, cond_max)`` (1e4 in
     float64, 84 in float32; see :func:`cond_limit`), or when the contraction's
-    error estimate exceeds the Stein solves' (see :func:`lambda_path`).
+    error estimate exceeds the Stein solves' (see :func:`lambda_path`);
+    ``path="eigenbasis"`` or ``"directions"`` forces one path.
 
     Accuracy: the eigenbasis contraction has relative error up to about
     ``EIG_ERROR_FACTOR cond(U) eps`` (20 cond(U) eps, at most 4.4e-11 in float64
@@ -170,7 +174,9 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX):
     solves' (``condition * eps``, see :class:`lqrlib.linalg.SteinSolver`).
     """
     m, n = E.shape
-    eig = _eigenbasis(Acl, gamma, stein, cond_max)
+    if path not in ("auto", "eigenbasis", "directions"):
+        raise LQRInputError(f"path must be 'auto', 'eigenbasis' or 'directions', got {path!r}")
+    eig = None if path == "directions" else _eigenbasis(Acl, gamma, stein, cond_max if path == "auto" else None)
     if eig is None:
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
     lam, U, Omega = eig

@@ -26,7 +26,8 @@ import torch
 
 from lqrlib import LQR, FullGain
 from lqrlib._validation import as_tensor, check_finite
-from lqrlib.errors import LQRInputError, NotStabilizingError, collect_ill_conditioned
+from lqrlib.errors import LQRInputError, NotStabilizingError
+from oracle import collect_ill_conditioned
 
 __all__ = ["CurvatureAtlas", "curvature_atlas"]
 

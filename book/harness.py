@@ -96,6 +96,17 @@ def peak_memory_of(fn):
     return proc_status_bytes("VmHWM") - before, out
 
 
+def shrink_to_stabilizing(lqr, base, D, margin=None, halvings=60):
+    """``base + D / 2^k`` for the first ``k`` whose gain is gamma-stabilizing (with a discounted radius
+    at most ``margin``, if given); every trial passes the rounding fuzz (:func:`lqrlib.fuzz.perturb`)."""
+    for _ in range(halvings):
+        K = fuzz.perturb(base + D, "start")
+        if lqr.is_stabilizing(K) and (margin is None or lqr.discounted_radius(K) <= margin):
+            return K
+        D = D / 2
+    raise LQRInputError(f"no gamma-stabilizing gain along base + D / 2^k in {halvings} halvings")
+
+
 def stabilizing_draws(lqr, K_star, count, scale, seed, max_draws):
     """Up to ``count`` gamma-stabilizing draws ``K* + scale randn`` from ``seed`` (fewer if
     ``max_draws`` runs out)."""

@@ -11,6 +11,7 @@ it on ``sys.path``).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
 
@@ -20,9 +21,24 @@ import torch
 
 from lqrlib import LQR, IllConditionedWarning, LQRInputError, fuzz, structured
 from lqrlib._validation import check_positive_float, check_positive_int
-from lqrlib.errors import collect_ill_conditioned
 from lqrlib.linalg import vec
 
+
+@contextlib.contextmanager
+def collect_ill_conditioned():
+    """Record the :class:`lqrlib.IllConditionedWarning`\\ s of the block; other warnings pass on.
+
+    Yields a list that holds the recorded warnings once the block has run
+    (empty, so false, when none was emitted).
+    """
+    flagged = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", IllConditionedWarning)
+        yield flagged
+    flagged.extend(w for w in caught if issubclass(w.category, IllConditionedWarning))
+    for w in caught:
+        if not issubclass(w.category, IllConditionedWarning):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
 def reference(lqr, K, dps=50):
     """Cost, gradient and exact Hessian at ``K`` in ``dps``-digit arithmetic (mpmath).

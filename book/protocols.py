@@ -25,9 +25,10 @@ from harness import (
     fit_exponent,
     median_time,
     relative_error,
+    shrink_to_stabilizing,
     stabilizing_draws,
 )
-from lqrlib import PolicyPoint, direction, fuzz, run, systems
+from lqrlib import PolicyPoint, direction, run, systems
 from lqrlib._validation import check_positive_float, check_positive_int
 from lqrlib.backends import BACKENDS
 from lqrlib.errors import LQRInputError, NoStabilizingGainError, RiccatiAccuracyError
@@ -81,9 +82,7 @@ def closed_forms_vs_autograd(n=3, m=2, seed=1, gain_seed=0, gain_scale=0.3):
     """
     lqr = systems.random_system(n, m, seed)
     gen = torch.Generator().manual_seed(gain_seed)
-    K = fuzz.perturb(gain_scale * torch.randn(m, n, generator=gen, dtype=torch.float64), "start")
-    while not lqr.is_stabilizing(K):
-        K = K / 2
+    K = shrink_to_stabilizing(lqr, 0.0, gain_scale * torch.randn(m, n, generator=gen, dtype=torch.float64))
     theta = vec(K)
 
     def cost(th):

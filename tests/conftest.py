@@ -27,6 +27,8 @@ BOOK = Path(__file__).resolve().parents[1] / "book"
 if str(BOOK) not in sys.path:
     sys.path.insert(0, str(BOOK))
 
+from harness import shrink_to_stabilizing  # noqa: E402  (book/ is on sys.path only from here)
+
 settings.register_profile(
     "lqrlib",
     max_examples=25,
@@ -86,12 +88,7 @@ def make_stabilizing_gain(lqr, seed, scale=0.3, margin=0.95):
     if lqr.discounted_radius(base) > margin:
         base = lqr.optimal_gain().detach()
         margin = max(margin, (1 + lqr.discounted_radius(base)) / 2)
-    for _ in range(60):
-        K = fuzz.perturb(base + D, "start")
-        if lqr.discounted_radius(K) <= margin:
-            return K
-        D = D / 2
-    raise AssertionError("could not find a gamma-stabilizing gain")  # pragma: no cover
+    return shrink_to_stabilizing(lqr, base, D, margin)
 
 
 @pytest.fixture

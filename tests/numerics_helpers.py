@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from lqrlib import LQR, IllConditionedWarning, systems
+from oracle import collect_ill_conditioned
 
 I2 = np.eye(2)
 
@@ -44,14 +45,7 @@ def no_warning():
         yield
 
 
-@contextlib.contextmanager
-def recorded():
-    """Record IllConditionedWarnings (yields the list)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", IllConditionedWarning)
-        out = []
-        yield out
-        out.extend(w for w in caught if issubclass(w.category, IllConditionedWarning))
+recorded = collect_ill_conditioned  # the book's one collector (book/oracle.py)
 
 
 def mp_optimal_gain(lqr, K0, dps=50, steps=40):

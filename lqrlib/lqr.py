@@ -66,25 +66,18 @@ class LQR:
 
     Notes
     -----
-    Inputs may be numpy arrays or torch tensors. Computation happens in the
-    dtype and on the device of the first floating-point tensor among the
-    inputs, float64 on the CPU otherwise. Gains ``K`` may be given as
-    ``(m, n)`` matrices or as ``theta = vec(K)`` of length ``m*n`` (columns
-    stacked, as in the paper).
-
-    Shapes: in K-space every gradient, residual, direction and
-    Hessian-vector product is an ``(m, n)`` matrix (:meth:`grad`,
-    :meth:`residual`, :meth:`natural_direction`, :meth:`hvp`); the
-    Gauss-Newton matrix, Lambda and the Hessian are ``(mn, mn)`` in ``vec``
-    order, so ``vec(hvp(K, V)) = hessian(K) @ vec(V)``. In ``theta``
-    (:class:`lqrlib.LinearPolicy`) everything is a vector.
+    Inputs: numpy arrays or torch tensors; computation in the dtype and on the device of the first
+    floating-point tensor among them, else float64 on the CPU. Gains ``K``: ``(m, n)`` or ``theta = vec(K)``
+    (columns stacked, as in the paper). Every method takes ``K`` (and ``backend``, default ``self.backend``)
+    and evaluates :meth:`at`. Gradients, residuals, directions and Hessian-vector products are ``(m, n)``;
+    the Gauss-Newton matrix, Lambda and the Hessian are ``(mn, mn)`` in ``vec`` order, so
+    ``vec(hvp(K, V)) = hessian(K) @ vec(V)``. In ``theta`` (:class:`lqrlib.LinearPolicy`) all are vectors.
 
     Raises
     ------
     LQRInputError
-        A ``ValueError`` naming the offending argument: wrong shapes, NaN or
-        inf entries, asymmetric or indefinite weights or covariances, gamma
-        outside (0, 1).
+        A ``ValueError`` naming the argument: wrong shapes, NaN or inf entries, asymmetric or indefinite
+        weights or covariances, gamma outside (0, 1).
 
     Examples
     --------
@@ -133,8 +126,6 @@ class LQR:
         self.n, self.m = n, m
         self._cache = None
 
-    # -- basic properties --------------------------------------------------
-
     @property
     def dtype(self):
         """Floating dtype of all computations."""
@@ -158,8 +149,6 @@ class LQR:
     def __repr__(self):
         return f"LQR(n={self.n}, m={self.m}, gamma={self.gamma}, backend={self.backend!r})"
 
-    # -- gains ---------------------------------------------------------------
-
     def _gain_tensor(self, K, name):
         # (m, n) or vec(K) of length m*n, in the system's dtype and device
         K = as_tensor(K, name, self.dtype, self.device)
@@ -169,10 +158,7 @@ class LQR:
         return K
 
     def as_gain(self, K, name="K"):
-        """Return ``K`` as an ``(m, n)`` tensor (accepts ``vec(K)`` too), validated for shape and finiteness.
-
-        Autograd graphs through ``K`` are kept.
-        """
+        """``K`` (or ``vec(K)``) as an ``(m, n)`` tensor, validated for shape and finiteness, autograd graph kept."""
         K = self._gain_tensor(K, name)
         check_finite(K.detach(), name)
         return K
@@ -182,36 +168,22 @@ class LQR:
         return self.A - self.B @ self.as_gain(K)
 
     def discounted_radius(self, K):
-        """``rho(sqrt(gamma) (A - B K))`` (a float; see :meth:`is_stabilizing` for the decision).
-
-        (:func:`lqrlib.linalg.spectral_radius` is the plain ``rho(M)``.)
-        """
+        """``rho(sqrt(gamma) (A - B K))``, a float (:meth:`is_stabilizing` takes the decision)."""
         return discounted_radius(self.closed_loop(K).detach(), self.gamma)
 
     def is_stabilizing(self, K):
         """Whether ``K`` is gamma-stabilizing: ``rho(sqrt(gamma) (A - B K)) < 1 - 4 n eps``.
 
-        lqrlib's one stability decision (:func:`lqrlib.linalg.gamma_stability`,
-        whose margin keeps a gain exactly on the boundary unstable on every
-        machine); :meth:`at` takes the same decision, so ``lqr.at(K)``
-        succeeds exactly when this is True. Returns False (rather than
-        raising) for a well-shaped ``K`` with non-finite entries.
+        lqrlib's one stability decision (:func:`lqrlib.linalg.gamma_stability`; its margin keeps a gain on the
+        boundary unstable on every machine): ``lqr.at(K)`` succeeds exactly when True. False for non-finite ``K``.
         """
         K = self._gain_tensor(K, "K")
         if not bool(torch.isfinite(K.detach()).all()):
             return False
         return gamma_stability(self.A - self.B @ K.detach(), self.gamma)[0]
 
-    # -- evaluation ----------------------------------------------------------
-
     def at(self, K, backend=None):
-        """The policy landscape at ``K``: a :class:`PolicyPoint` that caches P, Sigma, ...
-
-        Raises
-        ------
-        NotStabilizingError
-            If ``K`` is not gamma-stabilizing.
-        """
+        """The :class:`PolicyPoint` at ``K``, caching P, Sigma, ... (NotStabilizingError if not gamma-stabilizing)."""
         backend = _check_backend(self.backend if backend is None else backend)
         K = self.as_gain(K)
         if K.requires_grad:
@@ -230,31 +202,13 @@ class LQR:
         return self.at(K, backend).Sigma
 
     def cost(self, K, backend=None):
-        """``J(K) = tr(P Sigma0) + gamma/(1-gamma) tr(P Sigma_w)`` (a 0-d tensor).
-
-        Twice differentiable by torch autograd with the default backend: the
-        Stein solves are matrix products (see :class:`lqrlib.linalg.SteinSolver`).
-        """
+        """``J(K) = tr(P Sigma0) + gamma/(1-gamma) tr(P Sigma_w)``, 0-d; twice differentiable by autograd with the
+        structured backend (its Stein solves are matrix products, :class:`lqrlib.linalg.SteinSolver`)."""
         return self.at(K, backend).cost
 
     def cost_difference(self, K, K_new, backend=None):
-        """``J(K_new) - J(K)``, computed accurately as one quantity (not as two rounded costs).
-
-        The discounted performance-difference identity (Fazel et al. 2018,
-        Lemma 10, in its undiscounted form): with ``D = K_new - K`` and
-        ``E``, ``G`` taken at ``K``,
-
-        ``J(K_new) - J(K) = tr(Sigma_new (D'E + E'D + D'G D))``,
-
-        ``Sigma_new`` being the state covariance (Eq 18) at ``K_new``. Its
-        rounding error is relative to the difference itself, whereas
-        ``cost(K_new) - cost(K)`` carries an error of order ``eps |J|``.
-
-        Raises
-        ------
-        NotStabilizingError
-            If ``K`` or ``K_new`` is not gamma-stabilizing.
-        """
+        """``J(K_new) - J(K)`` as one quantity (:meth:`PolicyPoint.cost_difference`; NotStabilizingError unless both
+        gains are gamma-stabilizing): its rounding error is relative to the difference, not ``eps |J|``."""
         return self.at(K, backend).cost_difference(self.at(K_new, backend))
 
     def residual(self, K, backend=None):
@@ -266,9 +220,8 @@ class LQR:
         return self.at(K, backend).grad
 
     def natural_direction(self, K, backend=None):
-        """Natural-gradient descent direction ``-2 E`` (m x n): minus the gradient
-        preconditioned by the Fisher proxy ``Sigma kron I`` (Kakade 2001; Fazel
-        et al. 2018). Like every direction in lqrlib it is added: ``K + a D``."""
+        """``-2 E``: minus the gradient preconditioned by the Fisher proxy ``Sigma kron I`` (Kakade 2001; Fazel
+        et al. 2018); added, ``K + a D``."""
         return -2 * self.at(K, backend).E
 
     def gauss_newton(self, K, backend=None):
@@ -284,11 +237,8 @@ class LQR:
         return self.at(K, backend).hessian
 
     def hvp(self, K, V, backend=None):
-        """Exact Hessian times directions ``V`` (shape ``(..., m, n)``), without forming the Hessian.
-
-        The result has the shape of ``V``; ``O(n^3)`` per direction with the
-        structured backend.
-        """
+        """Exact Hessian times directions ``V`` (``(..., m, n)``, the result's shape too), without forming it;
+        ``O(n^3)`` per direction with the structured backend."""
         return self.at(K, backend).hvp(V)
 
     def optimal_gain(self, solver="riccati", return_value_matrix=False, rtol=None, max_iter=5000):
@@ -297,12 +247,10 @@ class LQR:
 
 
 class PolicyPoint:
-    """Everything about the discounted LQR at one gain ``K``, computed lazily once.
+    """Everything about the discounted LQR at one gain ``K``, computed lazily once (:meth:`LQR.at`).
 
-    Built by :meth:`LQR.at`; attributes are tensors in the system's dtype,
-    each computed on first access and shared by the others (``P`` and
-    ``Sigma`` are two Stein solves with one solver; ``E``, ``G``, the
-    gradient, Gauss-Newton matrix, Lambda and the Hessian are built on them).
+    Tensors in the system's dtype: ``P`` and ``Sigma`` (two Stein solves, one solver), then ``E``, ``G``, the
+    gradient, Gauss-Newton matrix, Lambda and the Hessian built on them.
 
     Parameters
     ----------
@@ -378,15 +326,11 @@ class PolicyPoint:
         return s.R + s.gamma * s.B.mT @ self.P @ s.B
 
     def cost_difference(self, other):
-        """``J(other.K) - J(self.K)`` by the performance-difference identity.
+        """``J(other.K) - J(self.K) = tr(Sigma' (D'E + E'D + D'G D))`` (Fazel et al. 2018, Lemma 10, discounted).
 
-        ``tr(Sigma' (D'E + E'D + D'G D))`` with ``D = K' - K``, ``E`` and
-        ``G`` at this point and ``Sigma'`` the state covariance at ``other``
-        (a :class:`PolicyPoint` of the same system). Derivation: with
-        ``M = Q + K'^T R K' + gamma Acl'^T P Acl' - P`` (P at K), the cost of
-        following K' is ``J(K') = J(K) + tr(Sigma' M)``, and expanding
-        ``K' = K + D``, ``Acl' = Acl - B D`` in Eq 8 leaves
-        ``M = D'E + E'D + D'G D``.
+        ``D = K' - K``, ``E``, ``G`` here, ``Sigma'`` (Eq 18) at ``other``, a PolicyPoint of the same system: with
+        ``M = Q + K'^T R K' + gamma Acl'^T P Acl' - P`` (P here), ``J(K') = J(K) + tr(Sigma' M)``, and ``K' = K + D``,
+        ``Acl' = Acl - B D`` in Eq 8 leave ``M = D'E + E'D + D'G D``.
         """
         if not isinstance(other, PolicyPoint) or other.lqr is not self.lqr:
             raise LQRInputError("other must be a PolicyPoint of the same LQR (from lqr.at(K_new))")

@@ -1,20 +1,13 @@
-"""Policy-optimization rules, their line search and the one loop that runs them (:func:`run`).
+"""Policy-optimization rules, their line search and the loop that runs them (:func:`run`).
 
-Directions ``d`` in ``theta`` (:mod:`lqrlib.policies`; for the full gain ``theta = vec(K)``,
-``E = R K - gamma B'P Acl``, ``G = R + gamma B'PB``), all added (``theta + a d``) and descending:
-
-- ``gradient``: ``-grad J`` (Eq 16);
-- ``natural``: the gradient preconditioned by the Fisher proxy ``Sigma kron I``
-  (Fazel et al. 2018), ``-2 E`` in K;
-- ``gauss_newton``: ``-H^{-1} grad J``, H of Eq 19, ``-G^{-1} E`` in K; at unit step
-  Hewer's (1971) policy iteration;
-- ``newton``: ``-(H + gamma Lambda + delta I)^{-1} grad J`` (Eq 21), ``damping``
-  ``"diagonal"`` (``delta = max(2 delta, 1e-10 max|H|)`` from 0 until Cholesky succeeds),
-  ``"eigen"`` (eigenvalues by their floored absolute values; Nocedal & Wright 2006,
-  Sec. 3.4) or ``"none"``;
-- ``newton_cg``: the Newton system by truncated CG, Hessian-vector products only;
-- ``newton_gn``: the better of the unit Newton and Gauss-Newton steps (else Gauss-Newton
-  with the line search).
+Directions ``d`` in ``theta`` (:mod:`lqrlib.policies`; full gain: ``theta = vec(K)``, ``E = R K - gamma B'P Acl``,
+``G = R + gamma B'PB``), added (``theta + a d``), descending. ``gradient``: ``-grad J`` (Eq 16). ``natural``: the
+gradient preconditioned by the Fisher proxy ``Sigma kron I`` (Fazel et al. 2018), ``-2 E`` in K. ``gauss_newton``:
+``-H^{-1} grad J`` (H of Eq 19), ``-G^{-1} E`` in K; at unit step Hewer's (1971) policy iteration. ``newton``:
+``-(H + gamma Lambda + delta I)^{-1} grad J`` (Eq 21), ``damping`` ``"diagonal"`` (delta doubled until Cholesky
+succeeds), ``"eigen"`` (floored absolute eigenvalues; Nocedal & Wright 2006, Sec. 3.4) or ``"none"``.
+``newton_cg``: Newton by truncated CG. ``newton_gn``: the better unit Newton or Gauss-Newton step, else
+Gauss-Newton with the line search.
 """
 
 from __future__ import annotations
@@ -37,14 +30,12 @@ RULES, LINE_SEARCHES, DAMPINGS = (("gradient", "natural", "gauss_newton", "newto
                                    ("armijo", "fixed"), ("diagonal", "eigen", "none"))
 
 #: First Armijo trial or fixed step of each rule when ``step_size`` is not given (the reconstruction's).
-_DEFAULT_STEP = {"gradient": 1e-2, "natural": 0.5, "gauss_newton": 1.0, "newton": 1.0, "newton_cg": 1.0,
-                 "newton_gn": 1.0}
+_DEFAULT_STEP = dict.fromkeys(RULES, 1.0) | {"gradient": 1e-2, "natural": 0.5}
 
 
 def _choice(value, name, choices):
     if value not in choices:
         raise LQRInputError(f"{name} must be one of {choices}, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -53,15 +44,12 @@ class Armijo:
 
     Parameters
     ----------
-    c : float
-        Sufficient-decrease constant in ``J(K + a D) - J(K) <= c a <grad J, D>``, in (0, 1).
-    shrink : float
-        Factor applied to the step after a rejected trial, in (0, 1).
+    c, shrink : float
+        In (0, 1): accept when ``J(K + a D) - J(K) <= c a <grad J, D>``; the step factor after a rejected trial.
     tries : int
-        Number of trial steps before the search gives up.
+        Trials before the search gives up.
     slack : float
-        Also accept a trial missing the bound by at most ``slack |J(K)|`` (0: the textbook test;
-        the difference is computed accurately, :meth:`lqrlib.PolicyPoint.cost_difference`).
+        Also accept a trial missing the bound by at most ``slack |J(K)|`` (0: the textbook test).
 
     Examples
     --------
@@ -76,10 +64,9 @@ class Armijo:
     slack: float = 0.0
 
     def __post_init__(self):
-        if not 0 < self.c < 1:
-            raise LQRInputError(f"Armijo c must lie in (0, 1), got {self.c}")
-        if not 0 < self.shrink < 1:
-            raise LQRInputError(f"Armijo shrink must lie in (0, 1), got {self.shrink}")
+        for name, value in (("c", self.c), ("shrink", self.shrink)):
+            if not 0 < value < 1:
+                raise LQRInputError(f"Armijo {name} must lie in (0, 1), got {value}")
         check_positive_int(self.tries, "Armijo tries")
         if not (math.isfinite(self.slack) and self.slack >= 0):
             raise LQRInputError(f"Armijo slack must be a finite number >= 0, got {self.slack}")
@@ -87,28 +74,19 @@ class Armijo:
 
 @dataclass
 class History:
-    """What one run did, iterate by iterate (index 0 is the start); numpy arrays only.
+    """What one run did, per iterate (index 0: the start; numpy arrays).
 
     Attributes
     ----------
-    rule, reason : str
-        The rule (or baseline) and why the run stopped.
-    converged : bool
-        Whether a stopping test passed.
-    thetas, gains : numpy.ndarray
-        The parameters ``(k+1, p)`` (``vec(K)`` for the full gain) and the gains ``(k+1, m, n)``.
-    cost, grad_norm, relative_grad : numpy.ndarray
-        ``J``, ``|grad_theta J|_2`` and :func:`relative_gradient` at each iterate.
-    evaluations, time : numpy.ndarray
-        Closed-loop evaluations (or objective calls) and wall seconds (diagnostics excluded) so far.
-    line_search, damping : str
-        ``"armijo"``, ``"fixed"`` or ``"none"``; Newton's damping rule (``"none"`` for other rules).
-    error, lambda_share, min_eig : numpy.ndarray or None
-        ``|K - K*|_F``, ``gamma |Lambda_theta|_F / |Hess_theta|_F`` and the smallest
-        eigenvalue of ``Hess_theta`` (NaN where not known).
-    step, shift, negative_curvature : numpy.ndarray or None
-        Per update (index k: from iterate k to k+1; NaN / False at the last): the step
-        length, the damping added to Newton's Hessian, whether Newton-CG met negative curvature.
+    rule, reason, converged, line_search, damping : str or bool
+        The rule (or baseline), why it stopped, whether a stopping test passed, ``"armijo"``, ``"fixed"``
+        or ``"none"``, and Newton's damping (``"none"`` for other rules).
+    thetas, gains, cost, grad_norm, relative_grad, evaluations, time : numpy.ndarray
+        Parameters ``(k+1, p)``, gains ``(k+1, m, n)``, ``J``, ``|grad_theta J|_2``, :func:`relative_gradient`,
+        closed-loop evaluations (or objective calls) and wall seconds (diagnostics excluded) so far.
+    error, lambda_share, min_eig, step, shift, negative_curvature : numpy.ndarray or None
+        ``|K - K*|_F``, ``gamma |Lambda_theta|_F / |Hess_theta|_F``, the smallest eigenvalue of ``Hess_theta``
+        (NaN if unknown); per update k -> k+1 (NaN / False at the last): step, Newton's shift, CG's negative curvature.
 
     Examples
     --------
@@ -144,20 +122,9 @@ class History:
             fill = False if f.name == "negative_curvature" else math.nan
             setattr(self, f.name, np.asarray(x + [fill] * (count - len(x))))
 
-    @property
-    def iterations(self):
-        """Number of updates taken."""
-        return len(self.cost) - 1
-
-    @property
-    def theta(self):
-        """The final parameters."""
-        return self.thetas[-1]
-
-    @property
-    def K(self):
-        """The final gain."""
-        return self.gains[-1]
+    iterations = property(lambda self: len(self.cost) - 1, doc="Number of updates taken.")
+    theta = property(lambda self: self.thetas[-1], doc="The final parameters.")
+    K = property(lambda self: self.gains[-1], doc="The final gain.")
 
     def __repr__(self):
         return (f"History(rule={self.rule!r}, iterations={self.iterations}, converged={self.converged}, "
@@ -167,17 +134,12 @@ class History:
 def relative_gradient(pt):
     """The scale-free stationarity measure ``|grad J| max(|theta|, 1) / J`` (Dennis and Schnabel 1983, Sec. 7.2).
 
-    Invariant under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and independent of
-    where a run started; the ``grad_tol`` of :func:`run`.
+    Invariant under ``(Q, R, Sigma0, Sigma_w) -> c (Q, R, Sigma0, Sigma_w)`` and the start; :func:`run`'s ``grad_tol``.
 
     Parameters
     ----------
     pt : PolicyPoint or ThetaPoint
         From :meth:`lqrlib.LQR.at` (``theta = vec(K)``) or :meth:`lqrlib.LinearPolicy.at`.
-
-    Returns
-    -------
-    float
 
     Examples
     --------
@@ -209,11 +171,9 @@ def _damped_solve(H, g, damping):
 
 
 def _truncated_cg(hvp, g, max_iter):
-    """Truncated CG on ``Hess d = -g`` (Nocedal & Wright 2006, Alg. 7.1): ``(d, negative curvature met)``.
+    """Truncated CG on ``Hess d = -g`` (Nocedal & Wright 2006, Alg. 7.1) to residual ``min(0.5, sqrt|g|) |g|``.
 
-    Stops at a residual ``min(0.5, sqrt|g|) |g|``; on negative curvature it returns the
-    iterate so far (``-g`` at the first step), a descent direction.
-    """
+    Returns ``(d, negative curvature met)``; on negative curvature ``d`` is the iterate so far (``-g`` at first)."""
     gn = float(g.norm())
     eta = min(0.5, math.sqrt(gn)) * gn
     d, r, p = torch.zeros_like(g), g.clone(), -g
@@ -250,16 +210,11 @@ def direction(pt, rule, damping="diagonal"):
     Parameters
     ----------
     pt : PolicyPoint or ThetaPoint
-        From :meth:`lqrlib.LQR.at` (the direction is an ``(m, n)`` matrix) or
-        :meth:`lqrlib.LinearPolicy.at` (a vector of length ``p``).
+        From :meth:`lqrlib.LQR.at` (the direction is ``(m, n)``) or :meth:`lqrlib.LinearPolicy.at` (length ``p``).
     rule : str
         ``gradient``, ``natural``, ``gauss_newton``, ``newton`` or ``newton_cg`` (see :func:`run`).
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
-
-    Returns
-    -------
-    torch.Tensor
 
     Examples
     --------
@@ -278,38 +233,27 @@ def direction(pt, rule, damping="diagonal"):
 
 def _point_or_none(lqr, K):
     """``lqr.at(K)``, or None when ``K`` is not finite and gamma-stabilizing (one eigenvalue computation)."""
-    if not bool(torch.isfinite(K.detach()).all()):
-        return None
     try:
-        return lqr.at(K)
+        return lqr.at(K) if bool(torch.isfinite(K.detach()).all()) else None
     except NotStabilizingError:
         return None
 
 
 def armijo_step(lqr, pt, D, initial, params=Armijo()):
-    """Backtracking along ``D`` from ``pt``: the first ``a = initial shrink^i`` that passes Armijo.
+    """Backtracking along ``D``: the first ``a = initial shrink^i`` with a gamma-stabilizing gain that passes Armijo.
 
-    A trial passes when its gain is gamma-stabilizing and ``J(K + a D) - J(K) <= c a <grad J, D>``
-    (+ ``slack |J(K)|``), the difference by the performance-difference identity, not two rounded
-    costs (near K* the decrease is below the rounding of ``J``).
+    ``J(K + a D) - J(K) <= c a <grad J, D> (+ slack |J(K)|)``, the difference by the performance-difference
+    identity, not two rounded costs (near K* the decrease is below the rounding of ``J``). Returns
+    ``(step, point)``, or ``(None, None)`` when no trial passed or ``D`` is not a descent direction.
 
     Parameters
     ----------
-    lqr : LQR
-        The system.
-    pt : PolicyPoint
-        The current point, ``lqr.at(K)``.
-    D : torch.Tensor, shape (m, n)
-        The direction.
-    initial : float
-        The first trial step.
+    lqr, pt : LQR, PolicyPoint
+        The system and the current point ``lqr.at(K)``.
+    D, initial : torch.Tensor (m, n), float
+        The direction and the first trial step.
     params : Armijo
         Line-search parameters.
-
-    Returns
-    -------
-    (step, point) : (float, PolicyPoint) or (None, None)
-        ``(None, None)`` when no trial passed or ``D`` is not a descent direction.
 
     Examples
     --------
@@ -382,9 +326,8 @@ def _update(lqr, tp, d, rule, line_search, a0, armijo):
 
 
 def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol, K_star, max_iter, armijo):
-    _choice(rule, "rule", RULES)
-    _choice(line_search, "line_search", LINE_SEARCHES)
-    _choice(damping, "damping", DAMPINGS)
+    for args in ((rule, "rule", RULES), (line_search, "line_search", LINE_SEARCHES), (damping, "damping", DAMPINGS)):
+        _choice(*args)
     for value, name, kind in ((policy, "policy", LinearPolicy), (armijo, "armijo", Armijo)):
         if value is not None and not isinstance(value, kind):
             raise LQRInputError(f"{name} must be an lqrlib.{kind.__name__}, got {type(value).__name__}")
@@ -398,7 +341,7 @@ def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol
 
 def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, damping="diagonal", grad_tol=1e-8,
         tol=None, K_star=None, max_iter=100, armijo=Armijo(), diagnostics=False):
-    """Run one rule from ``start`` in the parameters of ``policy`` (the full gain by default).
+    """Run one rule from ``start`` in the parameters of ``policy`` (the full gain by default): a :class:`History`.
 
     Stops at the first test that passes, ``|K - K*|_F < tol`` or ``relative_gradient <= grad_tol``,
     or after ``max_iter`` updates, or when a step fails (``History.reason`` says which).
@@ -408,24 +351,19 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     lqr : LQR
         The system.
     start : array_like
-        ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain, else ``theta0`` (length ``p``);
-        gamma-stabilizing.
+        Gamma-stabilizing ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain, else ``theta0`` (length ``p``).
     rule : str
-        ``gradient``, ``natural``, ``gauss_newton``, ``newton``, ``newton_cg`` or ``newton_gn``
-        (:mod:`lqrlib.optimizers`).
+        A rule of :mod:`lqrlib.optimizers`: ``gradient``, ``natural``, ``gauss_newton``, ``newton``, ...
     policy : LinearPolicy, optional
         The parametrization; :class:`FullGain` (state feedback) by default.
     line_search : {"armijo", "fixed"}
-        Armijo backtracking on the cost-difference identity, stabilizing trials only
-        (:func:`armijo_step`), or a constant step.
+        :func:`armijo_step` (stabilizing trials only) or a constant step.
     step_size : float, optional
         The first Armijo trial or the fixed step; by default 1e-2 (gradient), 0.5 (natural), 1.
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
-    grad_tol : float or None
-        Tolerance on :func:`relative_gradient` (None: no gradient test).
-    tol : float or None
-        Tolerance on ``|K - K*|_F`` (None: no such test).
+    grad_tol, tol : float or None
+        Tolerances on :func:`relative_gradient` and on ``|K - K*|_F`` (None: no such test).
     K_star : array_like, optional
         The optimum for ``History.error``; :meth:`LQR.optimal_gain` when ``tol`` is given without it.
     max_iter : int
@@ -433,12 +371,7 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     armijo : Armijo
         Line-search parameters.
     diagnostics : bool
-        Record the Hessian's Lambda share and smallest eigenvalue for every rule (always for
-        Newton's; not timed).
-
-    Returns
-    -------
-    History
+        Record the Hessian's Lambda share and smallest eigenvalue for every rule (always for Newton's; untimed).
 
     Raises
     ------
@@ -492,8 +425,8 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
         new, a, used = _update(lqr, tp, d, rule, line_search, a0, armijo)
         evals += used
         if new is None:
-            reason = "fixed step left the gamma-stabilizing set" if line_search == "fixed" else (
-                "line search found no acceptable step")
+            reason = ("fixed step left the gamma-stabilizing set" if line_search == "fixed"
+                      else "line search found no acceptable step")
             break
         for key, val in (("step", a), ("shift", shift), ("negative_curvature", negative)):
             rec[key].append(val)

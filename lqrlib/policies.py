@@ -1,14 +1,9 @@
 """Linear policy classes ``vec(K) = L theta``: the full gain, sparsity patterns, static output feedback.
 
-Everything in ``theta`` (a vector of length ``p``) is pulled back from the full gain at
-``K(theta)`` (:meth:`lqrlib.LQR.at`), with no ``n^2 x n^2`` matrix: ``grad_theta = L' vec(grad_K)``,
-``H_theta = L' (2 Sigma kron G) L`` (Gauss-Newton), ``Hess_theta = L' (H + gamma Lambda) L``,
-``Hess_theta v = L' vec(Hess_K[K(v)])``. :class:`FullGain` (``theta = vec(K)``) is the identity,
-so :func:`lqrlib.run` treats state feedback and structured gains alike. For output feedback the
-unit Gauss-Newton step is the classical iteration (Levine and Athans 1970; checked against
-scipy's Lyapunov solves in ``book/baselines.py``):
-``F - G^{-1} E Sigma C' (C Sigma C')^{-1} = gamma G^{-1} B'PA Sigma C' (C Sigma C')^{-1}``.
-Argument order, as everywhere in lqrlib: the system first (``lqr.at(K)``, ``policy.at(lqr, theta)``).
+Everything in ``theta`` (length ``p``) is pulled back from ``K(theta)`` (:meth:`lqrlib.LQR.at`), with no
+``n^2 x n^2`` matrix: ``grad_theta = L' vec(grad_K)``, ``H_theta = L' (2 Sigma kron G) L``,
+``Hess_theta = L' (H + gamma Lambda) L``, ``Hess_theta v = L' vec(Hess_K[K(v)])``. For output feedback the unit
+Gauss-Newton step is Levine and Athans' (1970) ``F <- gamma G^{-1} B'PA Sigma C' (C Sigma C')^{-1}``.
 """
 
 from __future__ import annotations
@@ -26,24 +21,15 @@ from .lqr import LQR
 __all__ = ["FullGain", "LinearPolicy", "OutputFeedback", "SparsityPattern"]
 
 
-def _sym(X):
-    return (X + X.mT) / 2
-
-
 class LinearPolicy:
     """A class of gains ``vec(K) = L theta``, linear in ``p`` parameters.
 
     Parameters
     ----------
     L : array_like, shape (m*n, p)
-        The map from parameters to ``vec(K)`` (columns stacked), of full column rank ``p >= 1``.
+        The map ``theta -> vec(K)``, of full column rank ``p >= 1`` (else :class:`LQRInputError`).
     m, n : int
         The shape of ``K`` (inputs, states).
-
-    Raises
-    ------
-    LQRInputError
-        If ``L`` is not finite, not ``(m*n, p)``, or rank deficient.
 
     Examples
     --------
@@ -54,8 +40,7 @@ class LinearPolicy:
     """
 
     def __init__(self, L, m, n):
-        self.m = check_positive_int(m, "m")
-        self.n = check_positive_int(n, "n")
+        self.m, self.n = check_positive_int(m, "m"), check_positive_int(n, "n")
         L = as_tensor(L, "L", torch.float64, torch.device("cpu"))
         if L.dim() != 2 or L.shape[0] != self.m * self.n or L.shape[1] < 1:
             raise LQRInputError(f"L must have shape ({self.m * self.n}, p) with p >= 1, got {tuple(L.shape)}")
@@ -94,9 +79,8 @@ class LinearPolicy:
         if not isinstance(lqr, LQR):
             raise LQRInputError(f"lqr must be an lqrlib.LQR, got {type(lqr).__name__}")
         if (lqr.m, lqr.n) != (self.m, self.n):
-            raise LQRInputError(
-                f"the policy class makes ({self.m}, {self.n}) gains but the system needs (m, n) = ({lqr.m}, {lqr.n})"
-            )
+            raise LQRInputError(f"the policy class makes ({self.m}, {self.n}) gains but the system needs "
+                                f"(m, n) = ({lqr.m}, {lqr.n})")
         return lqr
 
     def theta(self, theta, lqr, name="theta"):
@@ -119,9 +103,8 @@ class LinearPolicy:
         return -torch.linalg.solve(tp.gauss_newton, tp.grad)
 
     def _natural_direction(self, tp):
-        pt = tp.point
-        fisher = self.pullback_matrix(torch.kron(pt.Sigma, torch.eye(self.m, dtype=pt.Sigma.dtype)))
-        return -torch.linalg.solve(fisher, tp.grad)
+        S = tp.point.Sigma  # the Fisher proxy Sigma kron I, pulled back
+        return -torch.linalg.solve(self.pullback_matrix(torch.kron(S, torch.eye(self.m, dtype=S.dtype))), tp.grad)
 
 
 class FullGain(LinearPolicy):
@@ -176,9 +159,7 @@ class FullGain(LinearPolicy):
 
 
 class SparsityPattern(LinearPolicy):
-    """Gains with a fixed sparsity pattern: ``K[i, j]`` free where ``mask[i, j]``, zero elsewhere.
-
-    ``theta`` holds the free entries in ``vec`` order (column by column).
+    """Gains ``K[i, j]`` free where ``mask[i, j]``, zero elsewhere; ``theta``: the free entries in ``vec`` order.
 
     Parameters
     ----------
@@ -198,13 +179,11 @@ class SparsityPattern(LinearPolicy):
         mask = np.asarray(mask)
         if mask.ndim != 2 or mask.size == 0:
             raise LQRInputError(f"mask must be a non-empty (m, n) array, got shape {mask.shape}")
-        if mask.dtype != bool:
-            if not np.isin(mask, (0, 1)).all():
-                raise LQRInputError("mask must be boolean (or 0/1)")
-            mask = mask.astype(bool)
+        if mask.dtype != bool and not np.isin(mask, (0, 1)).all():
+            raise LQRInputError("mask must be boolean (or 0/1)")
+        self.mask = mask = mask.astype(bool)
         if not mask.any():
             raise LQRInputError("mask must free at least one entry of K")
-        self.mask = mask
         m, n = mask.shape
         self.index = torch.as_tensor(np.flatnonzero(mask.T.ravel()))  # vec order: i + j*m
         L = torch.zeros(m * n, self.index.numel(), dtype=torch.float64)
@@ -259,23 +238,13 @@ class OutputFeedback(LinearPolicy):
 
 
 class ThetaPoint:
-    """A policy class at ``theta``: cost, gradient and curvature in ``theta``, pulled back from ``K(theta)``.
-
-    Built by :meth:`LinearPolicy.at`; ``point`` is the :class:`lqrlib.PolicyPoint` at ``K(theta)``.
-    """
+    """A policy class at ``theta`` (:meth:`LinearPolicy.at`), pulled back from ``point`` (the PolicyPoint at K)."""
 
     def __init__(self, policy, point, theta):
         self.policy, self.point, self.theta = policy, point, theta
 
-    @property
-    def K(self):
-        """The gain ``K(theta)``."""
-        return self.point.K
-
-    @property
-    def cost(self):
-        """``J(K(theta))``."""
-        return self.point.cost
+    K = property(lambda self: self.point.K, doc="The gain ``K(theta)``.")
+    cost = property(lambda self: self.point.cost, doc="``J(K(theta))``.")
 
     @cached_property
     def grad(self):
@@ -290,7 +259,8 @@ class ThetaPoint:
     @cached_property
     def hessian(self):
         """The exact Hessian ``L' (H + gamma Lambda) L``, ``p x p``, symmetrized."""
-        return _sym(self.policy.pullback_matrix(self.point.hessian))
+        H = self.policy.pullback_matrix(self.point.hessian)
+        return (H + H.mT) / 2
 
     def hvp(self, v):
         """Exact Hessian in ``theta`` times ``v`` (``(..., p)``): ``L' vec(Hess_K[K(v)])``."""
@@ -310,17 +280,13 @@ class ThetaPoint:
 
 
 def _fixed_modes(lqr, policy, draws=3, seed=0, rtol=1e-8):
-    """Eigenvalues of ``A`` that no gain of the class moves: ``A - B K(theta) - lambda I`` singular on random theta.
+    """Eigenvalues of ``A`` no gain of the class moves (``A - B K(theta) - lambda I`` singular on random theta).
 
-    For output feedback, the modes uncontrollable or unobservable; for a pattern, the
-    decentralized fixed modes of Wang and Davison (1973).
-    """
+    For output feedback the uncontrollable or unobservable modes; for a pattern the decentralized fixed modes
+    (Wang and Davison 1973)."""
     policy.check(lqr)
-    A = lqr.A.detach().cpu().to(torch.float64).numpy()
-    B = lqr.B.detach().cpu().to(torch.float64).numpy()
-    scale = max(np.linalg.norm(A, 2), 1.0)
-    rng = np.random.default_rng(seed)
-    lam = np.linalg.eigvals(A)
+    A, B = (X.detach().cpu().to(torch.float64).numpy() for X in (lqr.A, lqr.B))
+    scale, rng, lam = max(np.linalg.norm(A, 2), 1.0), np.random.default_rng(seed), np.linalg.eigvals(A)
     fixed = np.ones(lam.size, dtype=bool)
     for _ in range(draws):
         theta = torch.as_tensor(rng.standard_normal(policy.p) * scale / max(np.linalg.norm(B, 2), 1e-300))

@@ -91,6 +91,17 @@ def make_stabilizing_gain(lqr, seed, scale=0.3, margin=0.95):
     return shrink_to_stabilizing(lqr, base, D, margin)
 
 
+
+def ray_to_radius(lqr, K, D, target, hi=1.0, steps=80):
+    """The largest ``t`` found by bisection with ``rho(sqrt(gamma) (A - B (K + t D))) < target``."""
+    lo = 0.0
+    while lqr.discounted_radius(K + hi * D) < target:
+        lo, hi = hi, 2 * hi
+    for _ in range(steps):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if lqr.discounted_radius(K + mid * D) < target else (lo, mid)
+    return lo
+
 @pytest.fixture
 def random_lqr():
     """Factory ``random_lqr(n, m, seed, gamma, rho=0.9, backend=..., dtype=...)``."""

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 import oracle
+from conftest import ray_to_radius
 from lqrlib import IllConditionedWarning, kronecker, systems
 from lqrlib.linalg import kron, vec, warn_rtol
 from numerics_helpers import ORDINARY, no_warning, recorded, rel
@@ -24,11 +25,7 @@ def _near_boundary_30():
     with recorded():
         K_star = lqr.optimal_gain()
     D = torch.randn(K_star.shape, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
-    lo, hi = 0.0, 1e-6
-    for _ in range(60):
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if lqr.discounted_radius(K_star + mid * D) < 0.967 else (lo, mid)
-    return lqr, K_star + lo * D
+    return lqr, K_star + ray_to_radius(lqr, K_star, D, 0.967, hi=1e-6, steps=60) * D
 
 
 def test_non_normal_30_state_loop_warns_on_both_paths():

@@ -15,6 +15,7 @@ import pytest
 import torch
 
 import oracle
+from conftest import ray_to_radius
 from lqrlib import (
     LQR,
     IllConditionedWarning,
@@ -57,11 +58,7 @@ class TestNonNormalClosedLoops:
             K_star = lqr.optimal_gain()
         gen = torch.Generator().manual_seed(100 * seed + direction)
         D = torch.randn(K_star.shape, generator=gen, dtype=torch.float64)
-        lo, hi = 0.0, 1e-6  # bisect t so that the spectral radius is 0.967
-        for _ in range(60):
-            mid = (lo + hi) / 2
-            lo, hi = (mid, hi) if lqr.discounted_radius(K_star + mid * D) < 0.967 else (lo, mid)
-        K = K_star + lo * D
+        K = K_star + ray_to_radius(lqr, K_star, D, 0.967, hi=1e-6, steps=60) * D
         assert lqr.is_stabilizing(K)
         # doubling alone cannot sum this series; it says so, and does not call a stabilizing gain unstable
         with pytest.raises(LQRInputError, match="did not decay") as err:

@@ -18,6 +18,7 @@ import pytest
 import torch
 
 import lqrlib
+from conftest import ray_to_radius
 from lqrlib import Armijo, History, LQRInputError, NotStabilizingError, PolicyPoint, armijo_step, direction, systems
 from lqrlib.linalg import vec
 from lqrlib.optimizers import _DEFAULT_STEP, RULES, _damped_solve
@@ -71,16 +72,7 @@ def _near_boundary(lqr, K_star, seed, target=0.999):
     g = torch.Generator().manual_seed(seed)
     V = torch.randn(*K_star.shape, generator=g, dtype=F64)
     V = V / torch.linalg.matrix_norm(V)
-    lo, hi = 0.0, 1.0
-    while lqr.discounted_radius(K_star + hi * V) < 1:
-        lo, hi = hi, 2 * hi
-    for _ in range(80):
-        mid = (lo + hi) / 2
-        if lqr.discounted_radius(K_star + mid * V) < target:
-            lo = mid
-        else:
-            hi = mid
-    K = K_star + lo * V
+    K = K_star + ray_to_radius(lqr, K_star, V, target) * V
     rho = lqr.discounted_radius(K)
     assert target - 1e-3 < rho < 1
     return K

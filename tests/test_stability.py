@@ -16,6 +16,7 @@ import warnings
 import pytest
 import torch
 
+from conftest import ray_to_radius
 from lqrlib import IllConditionedWarning, LQRInputError, NotStabilizingError, SteinSolver, systems
 from lqrlib.linalg import STABILITY_MARGIN, gamma_stability, solve_stein, stability_margin
 
@@ -24,13 +25,7 @@ def _boundary_gains(lqr, seed, count=5):
     """Gains along a random ray from K* bisected onto the boundary rho = 1, and their neighbours in ulps."""
     K_star = lqr.optimal_gain()
     D = torch.randn(K_star.shape, generator=torch.Generator().manual_seed(seed), dtype=torch.float64)
-    lo, hi = 0.0, 1.0
-    while lqr.discounted_radius(K_star + hi * D) < 1:
-        hi *= 2
-    for _ in range(80):
-        mid = (lo + hi) / 2
-        lo, hi = (mid, hi) if lqr.discounted_radius(K_star + mid * D) < 1 else (lo, mid)
-    t = [lo]
+    t = [ray_to_radius(lqr, K_star, D, 1.0)]
     for _ in range(count):
         t.append(math.nextafter(t[-1], math.inf))
     return [K_star + s * D for s in t]

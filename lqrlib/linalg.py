@@ -11,7 +11,6 @@ import math
 import os
 import sys
 import warnings
-from functools import cached_property
 
 import numpy as np
 import scipy.linalg
@@ -30,11 +29,6 @@ def vec(X):
     ----------
     X : torch.Tensor
         A matrix, or a batch of matrices in the last two dimensions.
-
-    Returns
-    -------
-    torch.Tensor
-        ``vec(X)`` with ``vec(X)[i + j*m] == X[i, j]``.
 
     Examples
     --------
@@ -58,11 +52,6 @@ def unvec(theta, m, n):
     m, n : int
         Rows and columns of the result.
 
-    Returns
-    -------
-    torch.Tensor
-        The matrix ``K`` with ``vec(K) == theta``.
-
     Examples
     --------
     >>> import torch
@@ -72,9 +61,7 @@ def unvec(theta, m, n):
     """
     theta = torch.as_tensor(theta)
     if theta.dim() < 1 or theta.shape[-1] != m * n:
-        raise LQRInputError(
-            f"theta must have last dimension m*n = {m * n}, got shape {tuple(theta.shape)}"
-        )
+        raise LQRInputError(f"theta must have last dimension m*n = {m * n}, got shape {tuple(theta.shape)}")
     return theta.reshape(*theta.shape[:-1], n, m).mT.contiguous()
 
 
@@ -85,7 +72,7 @@ def kron(X, Y):
 
 
 def commutation(m, n, dtype=torch.float64, device=None):
-    """The commutation matrix ``Pi_mn`` with ``Pi_mn vec(X) = vec(X')`` for ``X`` m x n.
+    """The ``(m*n, m*n)`` permutation ``Pi_mn`` with ``Pi_mn vec(X) = vec(X')`` for ``X`` m x n.
 
     Parameters
     ----------
@@ -93,11 +80,6 @@ def commutation(m, n, dtype=torch.float64, device=None):
         Shape of ``X``.
     dtype, device : optional
         Of the returned tensor (float64 on the CPU by default).
-
-    Returns
-    -------
-    torch.Tensor
-        The ``(m*n, m*n)`` permutation matrix.
 
     Examples
     --------
@@ -137,14 +119,10 @@ def discounted_radius(A, gamma):
 def gamma_stability(A, gamma):
     """lqrlib's one decision whether ``sqrt(gamma) A`` is a contraction: ``(stable, rho)``.
 
-    ``stable`` is ``rho < 1 - STABILITY_MARGIN * n * eps``, ``rho = rho(sqrt(gamma) A)``
-    from ``torch.linalg.eigvals``. Every path of lqrlib that asks whether a gain
-    is gamma-stabilizing asks this function, so a point that was built can
-    always be evaluated. The margin (``4 n eps``) is the rounding error of a
-    computed eigenvalue of a well-conditioned matrix: a closed loop exactly on
-    the boundary, whose computed radius lands within a few ulps of 1 on either
-    side depending on the BLAS and CPU, is refused on every machine. (For a
-    nearly defective matrix no margin makes the decision machine-independent.)
+    ``stable`` is ``rho < 1 - STABILITY_MARGIN * n * eps``, ``rho = rho(sqrt(gamma) A)`` from
+    ``torch.linalg.eigvals``; every stability question in lqrlib asks this, so a built point can
+    always be evaluated. The margin ``4 n eps`` (an eigenvalue's rounding for a well-conditioned
+    matrix) refuses a loop exactly on the boundary on every BLAS and CPU (none can for a nearly defective one).
 
     Parameters
     ----------
@@ -152,11 +130,6 @@ def gamma_stability(A, gamma):
         Square matrix ``(n, n)``, e.g. the closed loop ``A - B K``.
     gamma : float
         Discount factor.
-
-    Returns
-    -------
-    (bool, float)
-        The decision and the discounted radius ``rho(sqrt(gamma) A)``.
 
     Examples
     --------
@@ -173,12 +146,15 @@ def gamma_stability(A, gamma):
     return rho < 1 - stability_margin(A.shape[-1], A.dtype), rho
 
 
-def _not_contraction(A, rho):
-    """The one message for a Stein operator that :func:`gamma_stability` refused."""
-    return (
-        f"sqrt(gamma) A is not a contraction: spectral radius {rho:.17g}, expected below "
-        f"1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
-    )
+def _require_contraction(A, gamma):
+    """``rho(sqrt(gamma) A)``, or the one NotStabilizingError for an operator :func:`gamma_stability` refuses."""
+    stable, rho = gamma_stability(A, gamma)
+    if not stable:
+        raise NotStabilizingError(
+            f"sqrt(gamma) A is not a contraction: spectral radius {rho:.17g}, expected below "
+            f"1 - {stability_margin(A.shape[0], A.dtype):.2g} (lqrlib.linalg.gamma_stability)"
+        )
+    return rho
 
 
 def _check_stein_rhs(A, C):
@@ -190,37 +166,23 @@ def _check_stein_rhs(A, C):
         raise LQRInputError("C contains NaN or inf entries; expected finite values")
 
 
-#: Relative-error bound behind :class:`lqrlib.IllConditionedWarning`, per dtype:
-#: lqrlib warns when the estimated relative error of a returned value
-#: (``ERROR_FACTOR * condition * eps``, see :attr:`SteinSolver.condition`)
-#: exceeds it.
+#: Per dtype, the relative-error bound of :class:`lqrlib.IllConditionedWarning`: lqrlib
+#: warns when a value's estimated error ``ERROR_FACTOR * condition * eps`` exceeds it.
 WARN_RTOL = {torch.float64: 1e-6, torch.float32: 1e-2}
 
-#: Safety factor of the error estimate ``ERROR_FACTOR * condition * eps``. It
-#: covers the Hessian, the least accurate returned quantity (measured in
-#: book/accuracy.ipynb: its relative error stays below ``condition * eps``
-#: times a small factor; the cost's is smaller).
+#: Safety factor of that estimate; it covers the Hessian, the least accurate returned
+#: quantity (measured in book/accuracy.ipynb; the cost's error is smaller).
 ERROR_FACTOR = 20.0
 
-#: Doubling's extra factor per unit of transient growth: its relative error
-#: was measured (margin_system, cond(U) up to 3e4, margins 1e-1 to 1e-5,
-#: against mpmath) at up to ``0.5 sqrt(G) condition eps``, ``G = max_k
-#: |F_k|_F^2 / n``; the estimate uses ``max(ERROR_FACTOR, GROWTH_FACTOR sqrt(G))``.
+#: Doubling's factor per unit of transient growth ``G = max_k |F_k|_F^2 / n``:
+#: measured error up to ``0.5 sqrt(G) condition eps`` (margin_system, cond(U) up to
+#: 3e4, margins 1e-1 to 1e-5, vs mpmath); estimate ``max(ERROR_FACTOR, GROWTH_FACTOR sqrt(G))``.
 GROWTH_FACTOR = 2.0
 
 
 def warn_rtol(dtype):
     """The relative-error bound of :class:`lqrlib.IllConditionedWarning` for ``dtype``."""
     return WARN_RTOL.get(dtype, 1e-2)
-
-
-def _growth_max(dtype):
-    # Doubling forms F_{k+1} = fl(F_k F_k), whose absolute rounding error is
-    # ~ eps |F_k|^2, and sums terms of size |F_k|^2 |X| that cancel; measured
-    # (book/accuracy.ipynb), its error outgrows ERROR_FACTOR * condition * eps
-    # once |F_k|_F^2 / n passes about eps^(-1/3) (1.7e5 in float64, 2e2 in
-    # float32), so the backward-stable Schur solve takes over there.
-    return torch.finfo(dtype).eps ** (-1 / 3)
 
 
 _PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -239,21 +201,15 @@ def _user_stacklevel():
 
 
 def _triangular_stein(T, gamma, C):
-    """Solve ``Y - gamma T Y T^H = C`` for upper triangular complex ``T``, column by column.
+    """Solve ``Y - gamma T Y T^H = C``, ``T`` upper triangular complex (Kitagawa 1977), ``O(n^3)``.
 
-    Column ``j`` (last first) solves the triangular system
-    ``(I - gamma conj(T_jj) T) y_j = c_j + gamma T sum_{l > j} y_l conj(T_jl)``
-    (Kitagawa 1977; Bartels-Stewart for the Stein equation). ``O(n^3)``.
+    Column ``j``, last first: ``(I - gamma conj(T_jj) T) y_j = c_j + gamma T sum_{l > j} y_l conj(T_jl)``.
     """
-    n = T.shape[-1]
-    Y = torch.zeros_like(C)
+    n, Y = T.shape[-1], torch.zeros_like(C)
     eye = torch.eye(n, dtype=T.dtype, device=T.device)
     Tc = T.conj()
     for j in range(n - 1, -1, -1):
-        rhs = C[..., :, j]
-        if j < n - 1:
-            s = Y[..., :, j + 1:] @ Tc[j, j + 1:]
-            rhs = rhs + gamma * (s @ T.mT)
+        rhs = C[..., :, j] + gamma * ((Y[..., :, j + 1:] @ Tc[j, j + 1:]) @ T.mT)  # empty sum at j = n-1
         M = eye - (gamma * Tc[j, j]) * T
         Y[..., :, j] = torch.linalg.solve_triangular(M, rhs.unsqueeze(-1), upper=True).squeeze(-1)
     return Y
@@ -265,15 +221,13 @@ class _SchurFactors:
     def __init__(self, A, gamma):
         a = A.detach().cpu().to(torch.float64).numpy()
         T, U = scipy.linalg.schur(a, output="complex")
-        cdtype = torch.complex128 if A.dtype == torch.float64 else torch.complex64
-        to = dict(dtype=cdtype, device=A.device)
-        self.gamma = gamma
-        self.real = not A.is_complex()
-        self.T = torch.as_tensor(T).to(**to)
-        self.U = torch.as_tensor(U).to(**to)
+        to = dict(dtype=torch.complex128 if A.dtype == torch.float64 else torch.complex64, device=A.device)
+        self.gamma, self.real = gamma, not A.is_complex()
+        self.T, self.U = torch.as_tensor(T).to(**to), torch.as_tensor(U).to(**to)
         # A' = A^H = U T^H U^H = (U J)(J T^H J)(J U^H), J the reversal: J T^H J is upper triangular
-        self.T_adj = torch.as_tensor(np.ascontiguousarray(T.conj().T[::-1, ::-1])).to(**to)
-        self.U_adj = torch.as_tensor(np.ascontiguousarray(U[:, ::-1])).to(**to)
+        self.T_adj, self.U_adj = (
+            torch.as_tensor(np.ascontiguousarray(x)).to(**to) for x in (T.conj().T[::-1, ::-1], U[:, ::-1])
+        )
 
     def solve(self, C, adjoint):
         T, U = (self.T_adj, self.U_adj) if adjoint else (self.T, self.U)
@@ -283,12 +237,9 @@ class _SchurFactors:
 
 
 class _SchurStein(torch.autograd.Function):
-    """``X = S(A, C)``, the Stein solve by Schur factors, with its adjoint as backward.
+    """The Schur Stein solve; backward: ``W - gamma A' W A = G``, ``dC = W``, ``dA = gamma (W A X' + W' A X)``.
 
-    For ``X - gamma A X A' = C`` and an output cotangent ``G``: ``W`` solves the
-    adjoint equation ``W - gamma A' W A = G``, the cotangent of ``C`` is ``W``
-    and that of ``A`` is ``gamma (W A X' + W' A X)``. The backward is written
-    with this same Function, so it is differentiable again (autograd Hessians).
+    The backward uses this same Function, so it is differentiable again (autograd Hessians).
     """
 
     @staticmethod
@@ -306,14 +257,11 @@ class _SchurStein(torch.autograd.Function):
         W = _SchurStein.apply(A, G, ctx.factors, not ctx.adjoint)
         gA = None
         if ctx.needs_input_grad[0]:
-            if ctx.adjoint:  # X - g A' X A = C
-                gA = g * (X @ A @ W.mT + X.mT @ A @ W)
-            else:  # X - g A X A' = C
-                gA = g * (W @ A @ X.mT + W.mT @ A @ X)
+            L, M = (X, W) if ctx.adjoint else (W, X)  # the adjoint equation swaps the roles of X and W
+            gA = g * (L @ A @ M.mT + L.mT @ A @ M)
             if gA.dim() > 2:
                 gA = gA.reshape(-1, *A.shape).sum(0)
-        gC = W if ctx.needs_input_grad[1] else None
-        return gA, gC, None, None
+        return gA, (W if ctx.needs_input_grad[1] else None), None, None
 
 
 class SteinSolver:
@@ -321,29 +269,22 @@ class SteinSolver:
 
     With ``F = sqrt(gamma) A``, ``X = sum_t F^t C F'^t``.
 
-    * **Doubling** (default): Smith's (1968) squaring, ``X <- X + F_k X F_k'``,
-      ``F_{k+1} = F_k^2``, ``O(log(1 / (1 - rho)))`` steps. The powers are
-      computed once and shared by every right-hand side; everything is matrix
-      products, so it runs on any device and autograd differentiates through it
-      to any order.
-    * **Schur** (fallback): squaring is not backward stable for a strongly
-      non-normal ``F``. When a power has ``|F_k|_F^2 / n > eps^(-1/3)``
-      (1.7e5 in float64), or the powers do not decay within ``max_doublings``,
-      the complex Schur form ``A = U T U^H`` (LAPACK, float64, CPU) and ``n``
-      triangular solves (Kitagawa 1977) take over, in the input's dtype and
-      device, with the adjoint solve as autograd rule (differentiable again).
+    * **Doubling** (default): Smith's (1968) squaring ``X <- X + F_k X F_k'``, ``F_{k+1} = F_k^2``,
+      ``O(log(1 / (1 - rho)))`` steps; the powers serve all right-hand sides, and being matrix
+      products it runs on any device and autograd differentiates it to any order.
+    * **Schur** (fallback; squaring is not backward stable for a strongly non-normal ``F``): when a
+      power has ``|F_k|_F^2 / n > eps^(-1/3)`` (1.7e5 in float64) or the powers do not decay within
+      ``max_doublings``, the complex Schur form ``A = U T U^H`` (LAPACK, float64, CPU) and ``n``
+      triangular solves (Kitagawa 1977), with the adjoint solve as autograd rule.
 
-    Stability is decided once, before either path, by :func:`gamma_stability`;
-    a solver that was built never refuses later.
+    Stability is decided once, by :func:`gamma_stability`; a built solver never refuses.
 
-    Accuracy (the contract is :class:`lqrlib.IllConditionedWarning`'s):
-    :attr:`condition` is ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (about
-    ``1 / (1 - rho^2)`` for a normal ``F``, at least ``max_t |F^t|_2^2``); the
-    values built on the solves carry a relative error below ``error_factor *
-    condition * eps`` (:attr:`error_factor`: ``ERROR_FACTOR`` on the Schur path,
-    measured at up to 14; on the doubling path it grows with the transient
-    growth of the powers, :data:`GROWTH_FACTOR`), and the solver warns when
-    that exceeds :func:`warn_rtol` (:meth:`check_conditioning`).
+    Accuracy (:class:`lqrlib.IllConditionedWarning`'s contract): :attr:`condition` is
+    ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (about ``1 / (1 - rho^2)`` for normal ``F``, at least
+    ``max_t |F^t|_2^2``); values built on the solves carry a relative error below ``error_factor *
+    condition * eps`` (:attr:`error_factor`: ``ERROR_FACTOR`` on the Schur path, measured up to 14; on
+    the doubling path it grows with the powers' transient growth, :data:`GROWTH_FACTOR`), and the
+    solver warns when that exceeds :func:`warn_rtol` (:meth:`check_conditioning`).
 
     Parameters
     ----------
@@ -354,14 +295,12 @@ class SteinSolver:
     max_doublings : int, optional
         Bound on the number of squarings (64 covers ``1 - rho`` down to 1e-17).
     algorithm : {"auto", "doubling", "schur"}, optional
-        Doubling with the Schur fallback (default), doubling only (raises
-        instead of falling back), or always Schur.
+        Doubling with the Schur fallback (default), doubling only (raises instead), or always Schur.
     warn : bool, optional
-        Emit :class:`lqrlib.IllConditionedWarning` when the estimated error
-        exceeds the bound (default True).
+        Emit :class:`lqrlib.IllConditionedWarning` when the estimate exceeds the bound.
     radius : float, optional
-        ``rho(sqrt(gamma) A)`` when the caller has already judged ``A`` stable
-        by :func:`gamma_stability` (as :class:`lqrlib.PolicyPoint` does).
+        ``rho(sqrt(gamma) A)``, when the caller already judged ``A`` stable by
+        :func:`gamma_stability` (as :class:`lqrlib.PolicyPoint` does).
 
     Attributes
     ----------
@@ -377,8 +316,6 @@ class SteinSolver:
 
     Examples
     --------
-    One factorization, several right-hand sides:
-
     >>> import torch
     >>> A = torch.tensor([[0.5, 1.0], [0.0, 0.5]], dtype=torch.float64)
     >>> solver = SteinSolver(A, 0.9)
@@ -395,27 +332,20 @@ class SteinSolver:
         if algorithm not in ("auto", "doubling", "schur"):
             raise LQRInputError(f"algorithm must be 'auto', 'doubling' or 'schur', got {algorithm!r}")
         if radius is None:
-            stable, radius = gamma_stability(A, gamma)
-            if not stable:
-                raise NotStabilizingError(_not_contraction(A, radius))
+            radius = _require_contraction(A, gamma)
         self.A, self.gamma, self._radius = A, gamma, float(radius)
-        eps = torch.finfo(A.dtype).eps
-        self._bound = math.inf
+        self._bound, self._watch, self._what = math.inf, False, "the Stein solves of this closed loop"
         self._growth = 1.0  # max_k |F_k|_F^2 / n of the doubling powers
-        self._watch = False
-        self._what = "the Stein solves of this closed loop"
         #: Largest ``sqrt(n) |X|_F / |C|_F`` seen by a watched solve (0 when not watched).
         self.amplification = 0.0
-        self.powers = None
-        self._factors = None
+        self.powers, self._factors = None, None
         if algorithm != "schur":
-            self.powers = self._doubling(A, gamma, max_doublings, eps)
+            self.powers = self._doubling(A, gamma, max_doublings, torch.finfo(A.dtype).eps)
         if self.powers is None:
             if algorithm == "doubling":
                 raise LQRInputError(
-                    "the doubling powers of sqrt(gamma) A did not decay in "
-                    f"{max_doublings} doublings (spectral radius {self._radius:.6g}: strong transient "
-                    "growth); algorithm='auto' would take the Schur solve"
+                    f"the doubling powers of sqrt(gamma) A did not decay in {max_doublings} doublings (spectral "
+                    f"radius {self._radius:.6g}: strong transient growth); algorithm='auto' would take the Schur solve"
                 )
             self._factors = _SchurFactors(A, gamma)
         self.path = "doubling" if self.powers is not None else "schur"
@@ -424,9 +354,11 @@ class SteinSolver:
 
     def _doubling(self, A, gamma, max_doublings, eps):
         F = math.sqrt(gamma) * A
-        # The tail left after k doublings is F_k X F_k', bounded by |F_k|^2 |X|.
-        tol = eps / 8
-        growth = _growth_max(A.dtype)
+        tol = eps / 8  # the tail after k doublings is <= |F_k|^2 |X|
+        # fl(F_k F_k) errs by ~eps |F_k|^2 and the summed terms cancel: measured (book/accuracy.ipynb),
+        # doubling's error outgrows ERROR_FACTOR * condition * eps once |F_k|_F^2 / n passes about
+        # eps^(-1/3) (1.7e5 in float64, 2e2 in float32); the backward-stable Schur solve takes over.
+        growth = eps ** (-1 / 3)
         powers, bound = [], 1.0
         for _ in range(max_doublings):
             nrm = float(torch.linalg.matrix_norm(F.detach()))
@@ -434,8 +366,7 @@ class SteinSolver:
             if not math.isfinite(nrm) or nrm * nrm > growth * A.shape[0]:
                 return None
             self._growth = max(self._growth, nrm * nrm / A.shape[0])
-            # Keep at least one doubling: the dropped tail F X F' is tiny in value
-            # but not in its second derivative, which autograd Hessians need.
+            # Keep one doubling at least: the dropped tail F X F' is tiny, its second derivative is not.
             if nrm * nrm <= tol and powers:
                 self._bound = bound
                 return powers
@@ -449,12 +380,9 @@ class SteinSolver:
         """``rho(sqrt(gamma) A)``, as :func:`gamma_stability` judged it."""
         return self._radius
 
-    @cached_property
+    @functools.cached_property
     def condition(self):
-        """``|T^{-1}|_2 = |sum_t F^t F'^t|_2``, the conditioning of the Stein solve.
-
-        One extra solve with ``C = I`` (cached). See the class docstring.
-        """
+        """``|T^{-1}|_2 = |sum_t F^t F'^t|_2``, the Stein solve's conditioning (one cached solve, ``C = I``)."""
         eye = torch.eye(self.A.shape[0], dtype=self.A.dtype, device=self.A.device)
         with torch.no_grad():
             X = self._solve(eye, adjoint=False, graph=False)
@@ -474,63 +402,50 @@ class SteinSolver:
     def check_conditioning(self):
         """Warn (:class:`lqrlib.IllConditionedWarning`) if the solves may miss the accuracy bound.
 
-        Schur path: :attr:`condition` is computed and judged here. Doubling
-        path: the free bound ``prod_k (1 + |F_k|_F^2)`` rules a warning out for
-        most problems; otherwise each later solve is watched, its amplification
-        ``sqrt(n) |X|_F / |C|_F`` (a lower bound on :attr:`condition`, close to
-        it for right-hand sides like ``Sigma_eff``) judged, and the first one
-        over the bound warns.
+        Schur path: :attr:`condition` is judged here. Doubling path: the free bound
+        ``prod_k (1 + |F_k|_F^2)`` rules a warning out for most problems; otherwise
+        later solves are watched, and the first whose amplification ``sqrt(n) |X|_F / |C|_F``
+        (a lower bound on :attr:`condition`, close for right-hand sides like ``Sigma_eff``) is over warns.
         """
-        eps = torch.finfo(self.A.dtype).eps
         bound = warn_rtol(self.A.dtype)
         if self.powers is None:
             est = self.error_estimate()
             if est > bound:
                 self._warn(self.condition, est, bound)
-            return
-        if self.error_factor * self._bound * eps > bound:
+        elif self.error_factor * self._bound * torch.finfo(self.A.dtype).eps > bound:
             self._watch = True
 
     def _warn(self, cond, est, bound):
         self._watch = False
         warnings.warn(
-            f"ill-conditioned problem: {self._what} have condition at least {cond:.3g} "
-            f"(|sum_t F^t F'^t|, F = sqrt(gamma) A, discounted radius {self.discounted_radius:.12g}), "
-            f"so results may carry a relative error up to about {est:.2g} in {self.A.dtype} "
-            f"(bound {bound:g}; solved by {'doubling' if self.powers is not None else 'the Schur method'})",
+            f"ill-conditioned problem: {self._what} have condition at least {cond:.3g} (|sum_t F^t F'^t|, "
+            f"F = sqrt(gamma) A, discounted radius {self.discounted_radius:.12g}), so results may carry a relative "
+            f"error up to about {est:.2g} in {self.A.dtype} (bound {bound:g}; solved by "
+            f"{'doubling' if self.powers is not None else 'the Schur method'})",
             IllConditionedWarning,
             stacklevel=_user_stacklevel(),
         )
 
     def _observe(self, C, X):
-        # amplification of this solve, a lower bound on the condition (cheap: two norms)
         c = float(torch.linalg.vector_norm(C.detach()))
         if c == 0:
             return
-        # sqrt(n): |X|_2 / |C|_2 <= sqrt(n) |X|_F / |C|_F, so the estimate is not lowered by the norm
+        # sqrt(n): |X|_2 / |C|_2 <= sqrt(n) |X|_F / |C|_F, so the norm does not lower the estimate
         amp = math.sqrt(self.A.shape[0]) * float(torch.linalg.vector_norm(X.detach())) / c
         self.amplification = max(self.amplification, amp)
-        eps = torch.finfo(self.A.dtype).eps
-        est = self.error_factor * amp * eps
-        bound = warn_rtol(self.A.dtype)
+        est, bound = self.error_factor * amp * torch.finfo(self.A.dtype).eps, warn_rtol(self.A.dtype)
         if est > bound:
             self._warn(amp, est, bound)
 
     def _solve(self, C, adjoint, graph=True):
         if self.powers is not None:
             X = C
-            if adjoint:
-                for F in self.powers:
-                    X = X + F.mT @ X @ F
-            else:
-                for F in self.powers:
-                    X = X + F @ X @ F.mT
+            for F in self.powers:
+                X = X + (F.mT @ X @ F if adjoint else F @ X @ F.mT)
             if self._watch:
                 self._observe(C, X)
             return X
-        if graph:
-            return _SchurStein.apply(self.A, C, self._factors, adjoint)
-        return self._factors.solve(C, adjoint)
+        return _SchurStein.apply(self.A, C, self._factors, adjoint) if graph else self._factors.solve(C, adjoint)
 
     def solve(self, C):
         """Return ``X`` with ``X - gamma A X A' = C`` (``C`` may be a batch)."""
@@ -556,13 +471,7 @@ def solve_stein(A, C, gamma, adjoint=False, algorithm="auto"):
         Solve the transposed equation ``X - gamma A' X A = C``.
     algorithm : {"auto", "doubling", "schur", "kronecker"}
         A :class:`SteinSolver` path, or ``"kronecker"``: the paper's literal
-        form ``(I - gamma A kron A) vec X = vec C``, a dense system of order
-        ``n^2`` (``O(n^6)``), for checking and small ``n``.
-
-    Returns
-    -------
-    torch.Tensor
-        The solution, shaped like ``C``.
+        ``(I - gamma A kron A) vec X = vec C``, dense of order ``n^2`` (``O(n^6)``), for checks.
 
     Raises
     ------
@@ -584,9 +493,7 @@ def solve_stein(A, C, gamma, adjoint=False, algorithm="auto"):
         return solver.solve_adjoint(C) if adjoint else solver.solve(C)
     gamma = check_stein_operator(A, gamma)
     _check_stein_rhs(A, C)
-    stable, rho = gamma_stability(A, gamma)
-    if not stable:
-        raise NotStabilizingError(_not_contraction(A, rho))
+    _require_contraction(A, gamma)
     n = A.shape[-1]
     At = A.mT if adjoint else A
     T = torch.eye(n * n, dtype=A.dtype, device=A.device) - gamma * kron(At, At)

@@ -42,14 +42,10 @@ def riccati_gain(lqr, P):
 
 
 def riccati_residual(lqr, P):
-    """Scale-relative residual of the discounted Riccati equation at ``P``.
+    """Scale-relative residual of the discounted Riccati equation at ``P`` (zero at the solution).
 
-    With ``K`` the Riccati gain of ``P``, the residual
-    ``Res = Q + gamma A'PA - gamma A'PB K - P`` is measured against the size
-    of the terms it is made of:
-    ``|Res|_F / (|Q|_F + gamma |A'PA|_F + gamma |A'PBK|_F + |P|_F)``.
-    Rounding alone leaves about ``n eps`` of it, whatever the scaling of Q
-    and R; zero for the exact solution.
+    ``|Res|_F / (|Q|_F + gamma |A'PA|_F + gamma |A'PBK|_F + |P|_F)`` with ``Res = Q + gamma A'PA - gamma
+    A'PB K - P``, ``K`` the Riccati gain of ``P``: rounding leaves about ``n eps`` whatever the scaling of Q and R.
     """
     K = riccati_gain(lqr, P)
     g, A, B = lqr.gamma, lqr.A, lqr.B
@@ -66,11 +62,9 @@ def _pbh_tol(n, dtype):
 
 
 def _pbh_modes(A, B, tol, dtype):
-    """The PBH test, once: modes ``|lam| >= 1`` of ``A`` where the scaled ``[lam I - A, B]`` has rank < n.
+    """PBH test: ``[(lam, sigma_min), ...]`` for modes ``|lam| >= 1`` of ``A`` where ``[lam I - A, B]`` loses rank.
 
-    Both blocks are normalized (``(lam I - A) / |A|_2``, ``B / |B|_2``) and
-    the rank is judged by the smallest singular value against ``tol``.
-    Returns ``[(lam, sigma_min), ...]``.
+    Both blocks are normalized (``(lam I - A) / |A|_2``, ``B / |B|_2``); rank is judged by ``sigma_min <= tol``.
     """
     n = A.shape[0]
     a_scale = max(np.linalg.norm(A, 2), np.finfo(float).tiny)
@@ -89,59 +83,29 @@ def _pbh_modes(A, B, tol, dtype):
 
 
 def uncontrollable_modes(lqr, tol=None):
-    """Eigenvalues of ``sqrt(gamma) A`` with ``|lam| >= 1`` that no gain can move.
+    """``[(lam, sigma_min), ...]``: eigenvalues of ``sqrt(gamma) A``, ``|lam| >= 1``, that no gain can move.
 
-    A mode is uncontrollable when ``[lam I - sqrt(gamma) A, B]`` loses rank
-    (Popov-Belevitch-Hautus). The test is relative to the data's scale: the
-    two blocks are normalized, ``(lam I - sqrt(gamma) A) / |sqrt(gamma) A|_2``
-    and ``B / |B|_2``, and the rank is judged with the smallest singular
-    value against ``tol`` (default ``100 n eps``, the rounding of the data).
-    So ``B = [1e-9, 1]'`` is controllable (a gain of order 1e9 moves the
-    first mode), and a stable mode (``|lam| < 1``, however close) needs no
-    control at all.
-
-    Returns
-    -------
-    list of (complex, float)
-        ``(lam, sigma_min)`` per uncontrollable mode on or outside the unit circle.
+    Popov-Belevitch-Hautus, relative to the data's scale: ``[lam I - sqrt(gamma) A, B]`` with both blocks
+    normalized loses rank, its smallest singular value at most ``tol`` (default ``100 n eps``). So
+    ``B = [1e-9, 1]'`` is controllable (a gain of order 1e9 moves the first mode), and a stable mode
+    (``|lam| < 1``, however close) needs no control.
     """
-    tol_given = tol
-    tol = _pbh_tol(lqr.n, lqr.dtype) if tol is None else check_positive_float(tol, "tol")
-    bad = _pbh_modes(np.sqrt(lqr.gamma) * _np(lqr.A), _np(lqr.B), tol, lqr.dtype)
-    if bad and tol_given is None and _scaled_pair_controllable(lqr):  # issue 16 hook (case 5)
-        return []
-    return bad
+    tol_ = _pbh_tol(lqr.n, lqr.dtype) if tol is None else check_positive_float(tol, "tol")
+    bad = _pbh_modes(np.sqrt(lqr.gamma) * _np(lqr.A), _np(lqr.B), tol_, lqr.dtype)
+    # issue 16 hook (case 5): a mode clearly controllable in the row-scaled coordinates is controllable
+    return [] if bad and tol is None and _scaled_pair_controllable(lqr) else bad
 
 
 def is_stabilizable(lqr, tol=None):
-    """PBH test: some gain makes ``sqrt(gamma) (A - B K)`` a contraction.
-
-    True unless :func:`uncontrollable_modes` finds a mode with ``|lam| >= 1``
-    (scale-relative rank test, see there).
-    """
+    """PBH: some gain makes ``sqrt(gamma) (A - B K)`` a contraction (no :func:`uncontrollable_modes`)."""
     return not uncontrollable_modes(lqr, tol)
 
 
-def _require_stabilizable(lqr):
-    bad = uncontrollable_modes(lqr)
-    if bad:
-        lam, smin = bad[0]
-        raise NoStabilizingGainError(
-            "the system has no gamma-stabilizing gain: (sqrt(gamma) A, sqrt(gamma) B) "
-            f"has an uncontrollable mode with eigenvalue {lam:.6g} of sqrt(gamma) A "
-            f"(|eigenvalue| = {abs(lam):.17g}, not below 1 - 4 n eps, so every closed loop keeps it and "
-            "lqrlib.linalg.gamma_stability refuses every gain; PBH smallest singular value "
-            f"{smin:.2g} of the scaled [lam I - sqrt(gamma) A, B]); expected a stabilizable pair"
-        )
-
-
 def _scaled_pair_controllable(lqr):
-    """PBH on the similar pair ``(T^{-1} A T, T^{-1} B)``, ``T = diag(t)`` from :func:`lqrlib.conditioning.row_scaling`.
+    """PBH on ``(T^{-1} A T, T^{-1} B)``, ``T = diag(t)`` from :func:`lqrlib.conditioning.row_scaling`.
 
-    Stabilizability is invariant under a state similarity, so a mode that is
-    clearly controllable in either coordinate system is controllable: with
-    ``B = [1e-13, 1]'`` the raw pencil's smallest singular value is rounding
-    level, the scaled one's is of order one.
+    Stabilizability is invariant under a state similarity: with ``B = [1e-13, 1]'`` the raw pencil's
+    smallest singular value is rounding level, the scaled one's of order one.
     """
     t = conditioning.row_scaling(lqr)
     if np.all(t == 1):
@@ -163,15 +127,23 @@ def _undetectable_unit_modes(lqr, band=None):
             if abs(abs(z) - 1) <= band and np.linalg.norm(Q @ v) <= tol * q * np.linalg.norm(v)]
 
 
-def _require_detectable_circle(lqr):
-    """Refuse, with one message, an unobserved mode within ``2 x 4 n eps`` of the unit circle.
+def _require_well_posed(lqr):
+    """Refuse a pair with an uncontrollable mode, then an unobserved mode within ``2 x 4 n eps`` of the unit circle.
 
-    The optimal gain spends nothing on a mode Q does not see: it leaves it at
-    ``min(|lam|, 1 / |lam|)``, so for such a mode K* is (within rounding) on
-    the boundary that :func:`lqrlib.linalg.gamma_stability` refuses, or does
-    not exist (``|lam| = 1``). Which of the two a computation meets flips
-    with the last bit of A; the message does not.
+    K* leaves a mode Q does not see at ``min(|lam|, 1 / |lam|)``: for the latter it is (within rounding)
+    on the boundary :func:`lqrlib.linalg.gamma_stability` refuses, or does not exist (``|lam| = 1``);
+    which flips with the last bit of A, the message does not.
     """
+    bad = uncontrollable_modes(lqr)
+    if bad:
+        lam, smin = bad[0]
+        raise NoStabilizingGainError(
+            "the system has no gamma-stabilizing gain: (sqrt(gamma) A, sqrt(gamma) B) "
+            f"has an uncontrollable mode with eigenvalue {lam:.6g} of sqrt(gamma) A "
+            f"(|eigenvalue| = {abs(lam):.17g}, not below 1 - 4 n eps, so every closed loop keeps it and "
+            "lqrlib.linalg.gamma_stability refuses every gain; PBH smallest singular value "
+            f"{smin:.2g} of the scaled [lam I - sqrt(gamma) A, B]); expected a stabilizable pair"
+        )
     band = 2 * stability_margin(lqr.n, lqr.dtype)
     unit = _undetectable_unit_modes(lqr, band)
     if unit:
@@ -198,14 +170,10 @@ def _rescaling_advice(lqr):
 
 
 def _hewer_from_witness(lqr, A, B, Q, t, steps=60):
-    """Newton-Kleinman (Hewer) iteration on the row-scaled system, from a witness gain.
+    """Hewer iteration on the row-scaled ``T^{-1} A T, T^{-1} B, T Q T``; ``P = T^{-1} P~ T^{-1}`` (numpy) or None.
 
-    ``A, B, Q`` are the row-scaled ``T^{-1} A T``, ``T^{-1} B``, ``T Q T``. The
-    witness is their Riccati gain with ``Q = I`` (any positive definite state
-    weight gives a stabilizing gain); Hewer's iteration converges from any
-    stabilizing gain to the stabilizing solution (Hewer 1971), and in the
-    scaled coordinates its Stein solves are well conditioned. Returns the
-    original coordinates' ``P = T^{-1} P~ T^{-1}`` (numpy), or None.
+    It starts from the scaled system's Riccati gain with ``Q = I`` (stabilizing, as for any positive definite
+    weight) and converges from any stabilizing gain (Hewer 1971); scaled, its Stein solves are well conditioned.
     """
     s = np.sqrt(lqr.gamma)
     try:
@@ -215,21 +183,16 @@ def _hewer_from_witness(lqr, A, B, Q, t, steps=60):
     eye = np.eye(lqr.n)
     scaled = type(lqr)(A, B, (Q + Q.T) / 2, _np(lqr.R), eye, eye, lqr.gamma)
     K = riccati_gain(scaled, torch.as_tensor(Pw, dtype=torch.float64))
-    best = None
+    best, nrm = None, torch.linalg.matrix_norm
     for _ in range(steps):
         P = _hewer_step(scaled, K)
         if P is None or not bool(torch.isfinite(P).all()):
             break
-        done = best is not None and float(torch.linalg.matrix_norm(P - best)) <= 4 * 2.2e-16 * float(
-            torch.linalg.matrix_norm(P)
-        )
+        done = best is not None and float(nrm(P - best)) <= 4 * 2.2e-16 * float(nrm(P))
         best, K = P, riccati_gain(scaled, P)
         if done:
             break
-    if best is None:
-        return None
-    Pt = _np(best)
-    return Pt / t[:, None] / t[None, :]
+    return None if best is None else _np(best) / t[:, None] / t[None, :]
 
 
 def _scaled_dare_or_raise(lqr, exc):
@@ -267,14 +230,11 @@ def riccati_solution(lqr):
     Raises
     ------
     NoStabilizingGainError
-        If no gamma-stabilizing gain exists, or the Riccati equation has no
-        stabilizing solution (a mode on the unit circle that Q does not observe).
+        If no gamma-stabilizing gain exists, or no stabilizing solution (a unit-circle mode Q does not observe).
     RiccatiAccuracyError
-        If scipy fails on the system and on its row-scaled form although a
-        stabilizing solution exists (the failure is then numerical).
+        If scipy fails on the system and its row-scaled form although a stabilizing solution exists.
     """
-    _require_stabilizable(lqr)
-    _require_detectable_circle(lqr)
+    _require_well_posed(lqr)
     s = np.sqrt(lqr.gamma)
     # P does not depend on the input units: u = D^{-1} u~ (powers of two, exact) equalizes diag R
     d = np.exp2(np.round(np.log2(np.sqrt(np.diag(_np(lqr.R))))))
@@ -298,18 +258,10 @@ def _hewer_step(lqr, K):
 
 
 def polish(lqr, P, steps=4):
-    """Refine a Riccati solution by Newton-Kleinman / Hewer steps.
+    """Newton-Kleinman/Hewer steps on ``P``; returns the best ``(P, residual)``.
 
-    Each step takes the Riccati gain ``K`` of ``P`` and replaces ``P`` by the
-    value matrix of ``K`` (Eq 8, one Stein solve); the iteration converges
-    quadratically to the stabilizing solution from any stabilizing ``K``
-    (Hewer 1971). A step is kept only while it lowers
-    :func:`riccati_residual`.
-
-    Returns
-    -------
-    (torch.Tensor, float)
-        The best ``P`` found and its residual.
+    A step replaces ``P`` by the value matrix of its Riccati gain (Eq 8, one Stein solve), converging
+    quadratically from any stabilizing gain (Hewer 1971); it is kept only while it lowers :func:`riccati_residual`.
     """
     best, best_res = P, riccati_residual(lqr, P)
     for _ in range(steps):
@@ -326,16 +278,23 @@ def polish(lqr, P, steps=4):
 
 
 def residual_tolerance(lqr):
-    """Largest accepted :func:`riccati_residual`: ``max(1e-8, 1e3 eps)``.
-
-    The residual is relative to the equation's own terms, so rounding leaves
-    about ``n eps`` whatever the scaling of Q and R; float32 gets ``1.2e-4``.
-    """
+    """Largest accepted :func:`riccati_residual`: ``max(1e-8, 1e3 eps)`` (1.2e-4 in float32); rounding leaves n eps."""
     return max(1e-8, 1e3 * torch.finfo(lqr.dtype).eps)
 
 
-def _raise_dare_not_stabilizing(lqr, rho):
-    unit = _undetectable_unit_modes(lqr)
+def _check_stabilizing_solution(lqr, P, how):
+    """Raise the true error if the Riccati gain of ``P`` (found by ``how``) is not gamma-stabilizing."""
+    stable, rho = gamma_stability(lqr.A - lqr.B @ riccati_gain(lqr, P), lqr.gamma)
+    if stable:
+        return
+    if how == "value iteration":
+        raise RiccatiAccuracyError(
+            f"{how} converged to a Riccati solution whose gain is not gamma-stabilizing "
+            f"({not_stabilizing_message('K', rho)}): Q leaves a mode of "
+            "sqrt(gamma) A with |eigenvalue| >= 1 unobserved, so the iteration found the "
+            "minimal solution, not the stabilizing one; use solver='riccati' for the stabilizing solution"
+        )
+    unit = _undetectable_unit_modes(lqr)  # issue 16 hook: a true message for the Riccati method
     if unit:
         raise NoStabilizingGainError(
             "the discounted Riccati equation has no stabilizing solution: sqrt(gamma) A has the eigenvalue "
@@ -350,34 +309,15 @@ def _raise_dare_not_stabilizing(lqr, rho):
     )
 
 
-def _check_stabilizing_solution(lqr, P, how):
-    K = riccati_gain(lqr, P)
-    stable, rho = gamma_stability(lqr.A - lqr.B @ K, lqr.gamma)
-    if not stable and how != "value iteration":
-        _raise_dare_not_stabilizing(lqr, rho)  # issue 16 hook: a true message for the Riccati method
-    if not stable:
-        raise RiccatiAccuracyError(
-            f"{how} converged to a Riccati solution whose gain is not gamma-stabilizing "
-            f"({not_stabilizing_message('K', rho)}): Q leaves a mode of "
-            "sqrt(gamma) A with |eigenvalue| >= 1 unobserved, so the iteration found the "
-            "minimal solution, not the stabilizing one; use solver='riccati' for the stabilizing solution"
-        )
-    return K
-
-
 def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
-    """P by value iteration on the discounted Riccati equation (the reconstruction's reference).
-
-    Starts from ``P = Q`` and iterates the Riccati map until
-    ``|P_{k+1} - P_k|_F <= rtol |P_{k+1}|_F`` (or both are zero, e.g. ``Q = 0``
-    with a stable A, where ``P = 0`` and ``K = 0``).
+    """P by value iteration from ``P = Q`` (the reconstruction's reference), until the relative change is ``<= rtol``.
 
     Parameters
     ----------
     lqr : LQR
     rtol : float, optional
-        Relative change that stops the iteration: 1e-14 (the reconstruction's)
-        by default, raised to ``10 eps`` for dtypes where that is below rounding.
+        ``|P_{k+1} - P_k|_F <= rtol |P_{k+1}|_F`` stops (also both zero: ``Q = 0``, stable A); default
+        1e-14 (the reconstruction's), raised to ``10 eps`` where that is below rounding.
     max_iter : int
         Iteration bound (5000 in the reconstruction).
     return_info : bool
@@ -388,20 +328,16 @@ def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
     NoStabilizingGainError
         If the system is not stabilizable.
     RiccatiAccuracyError
-        If the iteration does not reach ``rtol`` within ``max_iter`` steps,
-        diverges, or converges to a solution whose gain is not
-        gamma-stabilizing (an unstable mode that Q does not observe); the
-        system may still have a stabilizing gain.
+        If the iteration does not reach ``rtol`` in ``max_iter`` steps, diverges, or converges to a
+        non-stabilizing solution (an unstable mode Q does not observe); a stabilizing gain may still exist.
     """
     rtol = max(1e-14, 10 * torch.finfo(lqr.dtype).eps) if rtol is None else check_positive_float(rtol, "rtol")
     max_iter = check_positive_int(max_iter, "max_iter")
-    _require_stabilizable(lqr)
-    _require_detectable_circle(lqr)
+    _require_well_posed(lqr)
     P, it, change, finite = riccati_map_iterates(lqr, rtol, max_iter)
     if not finite:
-        raise RiccatiAccuracyError(
-            f"value iteration diverged (non-finite P) at iteration {it}; expected finite iterates"
-        )
+        raise RiccatiAccuracyError(f"value iteration diverged (non-finite P) at iteration {it}; "
+                                   "expected finite iterates")
     if change <= rtol:
         _check_stabilizing_solution(lqr, P, "value iteration")
         return (P, (it, change)) if return_info else P
@@ -412,18 +348,11 @@ def value_iteration(lqr, rtol=None, max_iter=5000, return_info=False):
 
 
 def riccati_map_iterates(lqr, rtol, max_iter):
-    """Iterate the discounted Riccati map from ``P = Q``; the loop of :func:`value_iteration`, unchecked.
+    """``P <- Q + gamma A' P (A - B K(P))`` from ``P = Q``: :func:`value_iteration`'s loop, unchecked.
 
-    ``P <- Q + gamma A' P (A - B K(P))`` with ``K(P)`` the Riccati gain,
-    until the relative change ``|P_{k+1} - P_k|_F / |P_{k+1}|_F`` is at most
-    ``rtol`` (0 when both are zero), ``max_iter`` iterations have run, or an
-    iterate is not finite.
-
-    Returns
-    -------
-    (P, iterations, change, finite)
-        The last finite iterate, the iterations run, its relative change and
-        whether every iterate was finite.
+    Stops when the relative change ``|P_{k+1} - P_k|_F / |P_{k+1}|_F`` (0 if both are zero) is at most
+    ``rtol``, after ``max_iter`` iterations, or at a non-finite iterate. Returns ``(P, iterations, change,
+    finite)``: the last finite iterate, the iterations run, its relative change, whether all were finite.
     """
     g, A, B, Q = lqr.gamma, lqr.A, lqr.B, lqr.Q
     P, change, it = Q.clone(), math.inf, 0
@@ -447,28 +376,21 @@ def optimal_gain(lqr, solver="riccati", return_value_matrix=False, rtol=None, ma
     ----------
     lqr : LQR
     solver : {"riccati", "value_iteration"}
-        ``"riccati"``: ``scipy.linalg.solve_discrete_are`` on the
-        ``sqrt(gamma)``-scaled system (Laub 1979), polished by up to four
-        Newton-Kleinman/Hewer steps (:func:`polish`, one Stein solve each),
-        then checked by its scale-relative residual (:func:`riccati_residual`
-        below :func:`residual_tolerance`) and by the stability of its gain;
-        ``"value_iteration"``: the reconstruction's reference,
-        :func:`value_iteration`.
+        ``"riccati"``: ``scipy.linalg.solve_discrete_are`` on the ``sqrt(gamma)``-scaled system (Laub 1979),
+        polished by up to four Newton-Kleinman/Hewer steps (:func:`polish`), accepted if its residual is
+        below :func:`residual_tolerance` and its gain stabilizing; ``"value_iteration"``: :func:`value_iteration`.
     return_value_matrix : bool
         Also return the Riccati solution ``P*``.
     rtol, max_iter : optional
-        Stopping test and iteration cap of ``solver="value_iteration"``
-        (see :func:`value_iteration`); unused by the Riccati solver.
+        Stopping test and iteration cap of ``solver="value_iteration"`` (see :func:`value_iteration`).
 
     Raises
     ------
     NoStabilizingGainError
-        If the system has no gamma-stabilizing gain (a mode that no gain can
-        move, judged relative to the data's scale), or the Riccati equation
-        has no stabilizing solution.
+        If no gamma-stabilizing gain exists (a mode no gain can move, judged relative to the data's scale)
+        or the Riccati equation has no stabilizing solution.
     RiccatiAccuracyError
-        If the solver's answer fails its accuracy checks even after polishing
-        (a statement about the solver, not the system).
+        If the answer fails its accuracy checks even after polishing (about the solver, not the system).
     LQRInputError
         For an unknown ``solver``.
     """

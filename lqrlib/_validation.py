@@ -1,8 +1,4 @@
-"""Input conversion and validation shared by the public functions.
-
-Checks follow the spirit of python-control's ``mateqn``: each failure names
-the argument and what was expected, and nothing returns NaN silently.
-"""
+"""Input conversion and validation: each failure names the argument and what was expected (no silent NaN)."""
 
 from __future__ import annotations
 
@@ -15,19 +11,12 @@ import torch
 
 from .errors import LQRInputError
 
-# Relative tolerances for "symmetric" and "semidefinite"; loose enough for
-# matrices built in floating point (e.g. M @ M.T / n), tight enough to catch
-# a real error.
+# Relative tolerance for "symmetric": loose enough for M @ M.T / n, tight enough to catch a real error.
 SYM_RTOL = 1e-10
-PSD_RTOL = 1e-10
 
 
 def infer_dtype_device(*args):
-    """Floating dtype and device of the first floating tensor among ``args``.
-
-    Returns ``(torch.float64, cpu)`` when no argument is a floating tensor:
-    float64 is the library default.
-    """
+    """Dtype and device of the first floating tensor among ``args``, else ``(torch.float64, cpu)``."""
     for a in args:
         if isinstance(a, torch.Tensor) and a.is_floating_point():
             check_dtype(a.dtype)
@@ -35,29 +24,25 @@ def infer_dtype_device(*args):
     return torch.float64, torch.device("cpu")
 
 
-#: Floating dtypes lqrlib computes in. Half precisions are refused: eigvals,
-#: solves and the Riccati equation have no half-precision kernels, and 3
-#: significant digits cannot meet any accuracy bound of :mod:`lqrlib.linalg`.
+#: Floating dtypes lqrlib computes in. Half precisions lack kernels (eigvals, solves) and
+#: cannot meet any accuracy bound of :mod:`lqrlib.linalg`.
 SUPPORTED_DTYPES = (torch.float64, torch.float32)
 
 
 def check_dtype(dtype, name="the inputs"):
     """Raise unless ``dtype`` is float64 or float32."""
     if dtype not in SUPPORTED_DTYPES:
-        raise LQRInputError(
-            f"{name} have dtype {dtype}, which lqrlib does not support; expected torch.float64 "
-            "(the default) or torch.float32 (convert with .double() or .float())"
-        )
+        raise LQRInputError(f"{name} have dtype {dtype}, which lqrlib does not support; expected torch.float64 "
+                            "(the default) or torch.float32 (convert with .double() or .float())")
     return dtype
 
 
 def as_tensor(x, name, dtype, device):
     """Convert ``x`` (array-like or tensor) to a tensor of ``dtype`` on ``device``."""
     if isinstance(x, torch.Tensor):
-        t = x
-        if t.is_complex():
+        if x.is_complex():
             raise LQRInputError(f"{name} must be real, got a complex tensor")
-        return t.to(dtype=dtype, device=device)
+        return x.to(dtype=dtype, device=device)
     try:
         arr = np.asarray(x)
     except Exception as exc:  # pragma: no cover - numpy's own message is kept
@@ -88,25 +73,18 @@ def _rtol(rtol, t):
     return max(rtol, 100 * torch.finfo(t.dtype).eps)
 
 
-def _scale(t):
-    return max(1.0, float(t.abs().max())) if t.numel() else 1.0
-
-
 def _own_scale(t):
     """``max |t_ij|``: tolerances are relative to the matrix's own size, whatever it is (issue 16, case 6)."""
     return float(t.abs().max()) if t.numel() else 0.0
 
 
 def _equilibrated_min_eig(t):
-    """Smallest eigenvalue of ``D t D``, ``D = diag(t_ii)^(-1/2)``: definiteness without a scale.
+    """Smallest eigenvalue of ``D t D``, ``D = diag(|t_ii|)^(-1/2)``: definiteness without a scale.
 
-    ``D`` uses ``|t_ii|``, so a negative diagonal entry becomes ``-1`` (``t`` is
-    then indefinite, exactly); an exact zero is scaled as if it were ``eps^2 max |t_ii|``, so
-    a non-zero coupling of it shows as a large negative eigenvalue. Since
-    ``|t_ij| <= (t_ii t_jj)^(1/2)`` for a PSD matrix, ``D t D`` has unit
-    diagonal, entries of size at most one and the same inertia as ``t``
-    (Sylvester), so its eigenvalues are judged against rounding (``100 n eps``)
-    whatever the scaling of ``t``, even a diagonal one such as ``diag(1e12, 1e-12)``.
+    A negative ``t_ii`` becomes ``-1`` (indefinite, exactly); an exact zero is scaled as
+    ``eps^2 max |t_ii|``, so a coupling of it shows as a large negative eigenvalue. ``D t D`` has
+    the inertia of ``t`` (Sylvester) and, if PSD, entries ``<= 1``, so it is judged against rounding
+    (``100 n eps``) whatever the scaling of ``t`` (e.g. ``diag(1e12, 1e-12)``).
     """
     d = torch.diagonal(t).abs()
     dmax = float(d.max())
@@ -121,9 +99,7 @@ def check_symmetric(t, name):
     """Raise unless ``t`` is symmetric to a relative tolerance; return (t + t')/2."""
     asym = float((t - t.T).abs().max()) if t.numel() else 0.0
     if asym > _rtol(SYM_RTOL, t) * _own_scale(t):
-        raise LQRInputError(
-            f"{name} must be symmetric; max |{name} - {name}'| = {asym:.3g}"
-        )
+        raise LQRInputError(f"{name} must be symmetric; max |{name} - {name}'| = {asym:.3g}")
     return (t + t.T) / 2
 
 
@@ -134,27 +110,19 @@ def check_psd(t, name, strict=False):
     lam_min = float(torch.linalg.eigvalsh(t).min())
     lam_eq = _equilibrated_min_eig(t)  # scale-free (issue 16, case 6)
     tol = 100 * t.shape[0] * torch.finfo(t.dtype).eps
-    if strict and lam_eq <= tol:
-        raise LQRInputError(
-            f"{name} must be positive definite; its smallest eigenvalue is {lam_min:.3g} "
-            f"({lam_eq:.3g} after scaling its diagonal to one, expected > {tol:.2g})"
-        )
-    if not strict and lam_eq < -tol:
-        raise LQRInputError(
-            f"{name} must be positive semidefinite; its smallest eigenvalue is {lam_min:.3g} "
-            f"({lam_eq:.3g} after scaling its diagonal to one, expected >= -{tol:.2g})"
-        )
+    if (lam_eq <= tol) if strict else (lam_eq < -tol):
+        what, want = ("definite", f"> {tol:.2g}") if strict else ("semidefinite", f">= -{tol:.2g}")
+        raise LQRInputError(f"{name} must be positive {what}; its smallest eigenvalue is {lam_min:.3g} "
+                            f"({lam_eq:.3g} after scaling its diagonal to one, expected {want})")
 
 
 def check_gamma(gamma):
     """Return ``gamma`` as a float in the open interval (0, 1) or raise."""
     if isinstance(gamma, torch.Tensor):
         if gamma.requires_grad:
-            raise LQRInputError(
-                "gamma must not require grad: lqrlib treats the discount factor as a constant "
-                "and does not differentiate with respect to it; pass float(gamma) "
-                "(or gamma.detach()) to evaluate at a fixed gamma"
-            )
+            raise LQRInputError("gamma must not require grad: lqrlib treats the discount factor as a constant and "
+                                "does not differentiate with respect to it; pass float(gamma) (or gamma.detach()) "
+                                "to evaluate at a fixed gamma")
         if gamma.numel() != 1:
             raise LQRInputError(f"gamma must be a scalar in (0, 1), got shape {tuple(gamma.shape)}")
         gamma = gamma.item()
@@ -162,18 +130,13 @@ def check_gamma(gamma):
         raise LQRInputError(f"gamma must be a real number in (0, 1), got {gamma!r}")
     gamma = float(gamma)
     if not math.isfinite(gamma) or not 0.0 < gamma < 1.0:
-        raise LQRInputError(
-            f"gamma must lie in the open interval (0, 1), got {gamma}"
-            + ("; with additive noise and gamma = 1 the cost diverges" if gamma >= 1 else "")
-        )
+        raise LQRInputError(f"gamma must lie in the open interval (0, 1), got {gamma}"
+                            + ("; with additive noise and gamma = 1 the cost diverges" if gamma >= 1 else ""))
     return gamma
 
 
 def check_stein_operator(A, gamma):
-    """Check the operator ``X - gamma A X A'`` of a Stein solve: ``A`` a finite square tensor, ``gamma`` in (0, 1).
-
-    Returns ``gamma`` as a float (see :func:`check_gamma`).
-    """
+    """Check ``X - gamma A X A'``: ``A`` a finite square tensor, ``gamma`` in (0, 1) (returned as a float)."""
     if not isinstance(A, torch.Tensor) or A.dim() != 2 or A.shape[0] != A.shape[1]:
         shape = tuple(A.shape) if isinstance(A, torch.Tensor) else type(A).__name__
         raise LQRInputError(f"A must be a square 2-D tensor, got {shape}")

@@ -1,20 +1,13 @@
 """First-order error estimates behind the accuracy contract (:class:`lqrlib.IllConditionedWarning`).
 
-For what is computed from the two Stein solves (``E``, so the natural and
-Gauss-Newton directions; the gradient; the Hessian and its products) each
-point owns them as ``pt.accuracy`` (:class:`PointAccuracy`); for ``K*``,
-:func:`gain_forward_error`. ``LQR(check_accuracy=False)`` turns them off.
-A rounding residual ``r`` of the solve for ``P`` gives ``-|r| W_a <= dP <=
-|r| W_a``, ``W_a = T_adj^{-1}(I)`` (``W_f = T^{-1}(I)`` for Sigma): a slow mode
-that Q does not see has ``P v = 0`` but ``W_a``, and Sigma, of size ``1 / (1 -
-rho^2)`` along ``v``, so ``E Sigma`` can err like ``cond^2 eps``. The sandwiches
-``|B' dP X| <= |r| |W_a^{1/2} B|_2 |W_a^{1/2} X|_2`` and ``|E dSigma| <= |r'|
-|E W_f E'|_2^{1/2} |W_f|_2^{1/2}`` bound each first-order term, relative to the
-terms that cancel (:meth:`PointAccuracy.scales`). A check stops at the first of
-three tiers, each an upper bound of the next, that rules a warning out: four
-norms (:meth:`Sizes.bounded`), two ``n^3`` products (:meth:`Sizes.computed_at`),
-four extra Stein solves (:func:`_exact_factors`).
-"""
+``pt.accuracy`` (:class:`PointAccuracy`) for ``E`` (natural, Gauss-Newton directions), the gradient, the Hessian
+and its products; :func:`gain_forward_error` for ``K*``. A rounding residual ``r`` of the solve for ``P`` gives
+``-|r| W_a <= dP <= |r| W_a``, ``W_a = T_adj^{-1}(I)`` (``W_f = T^{-1}(I)`` for Sigma): a slow mode unseen by Q has
+``P v = 0`` but ``W_a``, Sigma ``~ 1 / (1 - rho^2)`` along ``v``, so ``E Sigma`` can err like ``cond^2 eps``.
+Sandwiches ``|B' dP X| <= |r| |W_a^{1/2} B|_2 |W_a^{1/2} X|_2``, ``|E dSigma| <= |r'| |E W_f E'|_2^{1/2}
+|W_f|_2^{1/2}`` bound each first-order term. A check stops at the first of three tiers (each bounds the next)
+that rules a warning out: four norms (:meth:`Sizes.bounded`), two ``n^3`` products (:meth:`Sizes.computed_at`),
+four Stein solves."""
 
 from __future__ import annotations
 
@@ -29,8 +22,7 @@ import torch
 from .errors import IllConditionedWarning, NotStabilizingError
 from .linalg import SteinSolver, _user_stacklevel, warn_rtol
 
-#: Safety factor on the first-order bounds: it covers the rounding of the solves
-#: themselves, as :data:`lqrlib.linalg.ERROR_FACTOR` does for P and Sigma.
+#: Safety factor on the first-order bounds for the solves' own rounding (as ``linalg.ERROR_FACTOR`` for P, Sigma).
 ESTIMATE_FACTOR = 20.0
 
 _vn = torch.linalg.vector_norm
@@ -69,8 +61,7 @@ def _dot(X, Y):
 
 
 def _floor(lo, hi, n, eps):
-    """The smallest eigenvalue ``lo`` of an n x n PSD matrix (largest ``hi``), or 0 where it is rounding
-    (a rounding-level eigenvalue bounds nothing)."""
+    """Smallest eigenvalue ``lo`` of an n x n PSD matrix (largest ``hi``), or 0 if it is rounding (bounds nothing)."""
     return lo if lo > n * eps * max(abs(hi), abs(lo)) else 0.0
 
 
@@ -90,9 +81,8 @@ def _root(c1, x1, c2, x2):
 
 
 class Weights:
-    """A system's constants for the estimates, computed once (``LQR._weights``): ``q``, ``sm`` the smallest
-    eigenvalues of Q and ``Sigma_eff`` (0 where rounding); ``rmin``, ``rtop`` R's extreme eigenvalues;
-    Frobenius norms ``nRF``, ``nA``, ``nB`` of R, A, B; ``trQ = tr Q``; ``BBt = B B'``."""
+    """A system's constants, once (``LQR._weights``): ``q``, ``sm``: lmin of Q, ``Sigma_eff`` (0 where rounding);
+    ``rmin``, ``rtop``: R's extreme eigenvalues; ``nRF``, ``nA``, ``nB``: ``|R|, |A|, |B|``; ``trQ``; ``BBt``."""
 
     def __init__(self, lqr):
         self.Q, self.R, self.eps = _np64(lqr.Q), _np64(lqr.R), _finfo(lqr.dtype)[0]
@@ -100,30 +90,25 @@ class Weights:
         self.q, self.sm = _lmin(self.Q, self.eps), _lmin(_np64(lqr.Sigma_eff), self.eps)
         self.rmin, self.rtop, self.trQ = float(r[0]), float(r[-1]), float(np.trace(self.Q))
         self.nRF, self.nA, self.nB = (float(np.linalg.norm(_np64(x))) for x in (lqr.R, lqr.A, lqr.B))
-        with torch.no_grad():
-            self.BBt = lqr.B @ lqr.B.mT
+        self.BBt = lqr.B.detach() @ lqr.B.detach().mT
 
 
 class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo trS tBPB tAPA tASPAS tESE "
                                "sE sE_lo sgrad sgrad_lo")):
-    """Norms and traces at a point for the bounds: upper bounds, ``*_lo`` lower ones (tier 1), or values.
-
-    Frobenius norms ``nP``, ``nS`` (Sigma), ``nE``, ``nB``, ``nA`` (``A - BK``), ``nAS`` (``Acl Sigma``),
-    ``nG``; ``trS = tr Sigma``; ``tBPB = tr(B'PB)``, ``tAPA = tr(Acl'P Acl)``, ``tASPAS = tr(Sigma Acl'P
-    Acl Sigma)``, ``tESE = <E Sigma, E>``; the scales ``sE``, ``sgrad``. ``computed``: tier 2;
-    ``has_sigma``: False when only E is bounded.
-    """
+    """Norms and traces at a point: upper bounds, ``*_lo`` lower ones (tier 1), or values (``computed``, tier 2):
+    Frobenius norms ``nP``, ``nS``, ``nE``, ``nB``, ``nA`` (``Acl``), ``nAS`` (``Acl Sigma``), ``nG``; ``trS``;
+    ``tBPB = tr(B'PB)``, ``tAPA = tr(Acl'P Acl)``, ``tASPAS = tr(Sigma Acl'P Acl Sigma)``, ``tESE = <E Sigma,
+    E>``; the scales ``sE``, ``sgrad``. ``has_sigma``: False when only E is bounded."""
 
     __slots__ = ()
 
     @classmethod
     def bounded(cls, pt, E, S):
-        """Tier 1 from ``|P|``, ``|E|``, ``|K|`` (and ``|Sigma|``, ``S`` given): ``tr X <= n^{1/2} |X|``,
-        ``tr(B'PB) <= |P| |B|^2``, ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (Eq 8), ``|Acl| <= |A| + |B|
-        |K|``, ``|B'P Acl|^2 <= tr(B'PB) tr(Acl'P Acl)``, ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|,
-        |E|)``, ``Sigma >= Sigma_eff``, ``|G| >= |R|``."""
-        g, w, n = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n
-        rn = math.sqrt(n)
+        """Tier 1 from ``|P|``, ``|E|``, ``|K|`` (``|Sigma|`` if ``S``): ``tr X <= n^{1/2} |X|``, ``tr(B'PB) <=
+        |P| |B|^2``, ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (Eq 8), ``|Acl| <= |A| + |B| |K|``, ``|B'P Acl|^2
+        <= tr(B'PB) tr(Acl'P Acl)``, ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|, |E|)``, ``Sigma >= Sigma_eff``,
+        ``|G| >= |R|``."""
+        g, w, n, rn = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n, math.sqrt(pt.lqr.n)
         nP, nE, nK = _norm(pt.P), _norm(E), _norm(pt.K)  # one reduction each: cheaper than stacking
         tBPB = nP * w.nB**2
         tAPA = (max(rn * nP - w.trQ, 0.0) + n * w.eps * (rn * nP + w.trQ)) / g  # plus its own rounding
@@ -139,9 +124,8 @@ class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo 
 
     @classmethod
     def computed_at(cls, pt, E):
-        """Tier 2, values from two ``n^3`` products: ``gamma B'P Acl = RK - E``, ``tr(B'PB) = <P, BB'>``,
-        ``Acl'P Acl = (P - Q - K'RK) / gamma`` (Eq 8); each PSD trace plus its own rounding (with
-        cancellation it may come out small or negative, and would bound nothing)."""
+        """Tier 2, two ``n^3`` products: ``gamma B'P Acl = RK - E``, ``tr(B'PB) = <P, BB'>``, ``Acl'P Acl = (P - Q -
+        K'RK) / gamma`` (Eq 8); each PSD trace plus its own rounding (cancellation may make it small or negative)."""
         g, w, n = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n
         P, S, E, Acl, K, G = (_plain(x) for x in (pt.P, pt.Sigma, E, pt.Acl, pt.K, pt.G))
         RK = pt.lqr.R @ K
@@ -158,8 +142,8 @@ class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo 
 
 
 class FirstOrder(namedtuple("FirstOrder", "E grad lam hessian_gn condition")):
-    """First-order absolute errors: ``E``, ``grad``, ``lam`` (Lambda's, per unit ``|V|``),
-    ``hessian_gn`` (of ``2 Sigma kron G``); and ``condition = max(|W_a|, |W_f|)``."""
+    """Absolute errors of ``E``, ``grad``, ``lam`` (Lambda, per unit ``|V|``), ``hessian_gn`` (``2 Sigma kron G``);
+    ``condition = max(|W_a|, |W_f|)``."""
 
     __slots__ = ()
 
@@ -169,10 +153,8 @@ def _free_factors(pt, d):
     of ``W_a <= P / lmin(Q + K'RK)``, ``W_f <= Sigma / lmin(Sigma_eff)`` (positive maps) and ``|W| <= tr W_f
     = tr W_a <= tr Sigma / lmin(Sigma_eff)`` (adjoints); infinite if both weights are singular."""
     w, inf = pt.lqr._weights, math.inf
-    q = w.q
-    if not q > 0 and d.computed:  # tier 1 takes lmin(Q) = 0 as it is (an upper bound still)
-        K = _np64(pt.K)
-        q = _lmin(w.Q + K.T @ w.R @ K, w.eps)
+    # tier 1 takes lmin(Q) = 0 as it is (an upper bound still)
+    q = w.q if w.q > 0 or not d.computed else _lmin(w.Q + _np64(pt.K).T @ w.R @ _np64(pt.K), w.eps)
     ca, cf = (1 / q if q > 0 else inf), (1 / w.sm if w.sm > 0 else inf)
     tW = d.trS * cf
     aB, aAS = _root(ca, d.tBPB, tW, d.nB**2), _root(ca, d.tASPAS, tW, d.nAS**2)
@@ -221,17 +203,13 @@ _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "grad
 
 
 class PointAccuracy:
-    """The error estimates at one :class:`lqrlib.PolicyPoint` (``pt.accuracy``), each tier computed once.
-
+    """The error estimates at one :class:`lqrlib.PolicyPoint` (``pt.accuracy``), each tier computed once;
     :meth:`check`, :meth:`check_hvp`: the point's hooks (no-ops with ``LQR(check_accuracy=False)``);
-    ``checked``: the quantities judged; ``warned``: whether it warned (once per point).
-    """
+    ``checked``: the quantities judged; ``warned``: whether it warned (once per point)."""
 
     def __init__(self, pt):
-        self.pt, self.enabled = pt, pt.lqr.check_accuracy
-        self.checked, self.warned = set(), False
-        self._E = None  # the residual, handed over by E's own check (the point stores it after)
-        self._bounds = self._sizes = None
+        self.pt, self.enabled, self.checked, self.warned = pt, pt.lqr.check_accuracy, set(), False
+        self._E = self._bounds = self._sizes = None  # _E: the residual, from E's own check (the point stores it after)
         self._first = {}  # tier -> (its Sizes, FirstOrder)
 
     def _residual(self):
@@ -241,8 +219,7 @@ class PointAccuracy:
         """The :class:`Sizes` of ``tier``: "bounds" (tier 1, again once the point has Sigma), else tier 2."""
         E = self._residual()  # first: E's check may fill the cache
         if tier != "bounds":
-            if self._sizes is None:
-                self._sizes = Sizes.computed_at(self.pt, E)
+            self._sizes = self._sizes or Sizes.computed_at(self.pt, E)  # a Sizes is never empty
             return self._sizes
         S = vars(self.pt).get("Sigma")  # the point's Sigma if it has one (not forced)
         if self._bounds is None or self._bounds.has_sigma != (S is not None):
@@ -263,14 +240,10 @@ class PointAccuracy:
         (``(a + b x) / (c + d x) <= max(a / c, b / d)``)."""
         d, q = self.first_order(tier)
         g, f, (eps, tiny) = self.pt.lqr.gamma, ESTIMATE_FACTOR, _finfo(self.pt.lqr.dtype)
-        if what == "E":
-            return f * q.E / max(d.sE_lo, tiny)
-        if not d.has_sigma:
-            return math.inf
-        if what == "grad":
-            return f * q.grad / max(d.sgrad_lo, tiny)
-        if what == "cost":
-            return f * q.condition * eps
+        if what == "E" or not d.has_sigma:
+            return f * q.E / max(d.sE_lo, tiny) if what == "E" else math.inf
+        if what in ("grad", "cost"):
+            return f * (q.grad / max(d.sgrad_lo, tiny) if what == "grad" else q.condition * eps)
         sH = max(2 * d.nS * d.nG_lo, tiny)
         if lam_norm is None:
             return f * max((g * q.lam + q.hessian_gn) / sH, eps * q.condition)
@@ -278,17 +251,15 @@ class PointAccuracy:
         return f * (g * q.lam + q.hessian_gn + lam_term) / (sH + g * lam_norm)
 
     def scales(self):
-        """Sizes of the terms that cancel, against which errors are measured (a dict, Frobenius norms):
-        ``E``: ``|R K| + gamma |B' P Acl|``; ``grad``: ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)``; the
-        Hessian's is ``hessian_gn + gamma |Lambda|``, ``hessian_gn = 2 |Sigma| |G|``."""
+        """Sizes of the terms that cancel (a dict, Frobenius norms): ``E``: ``|R K| + gamma |B' P Acl|``; ``grad``:
+        ``2 (|R K Sigma| + gamma |B' P Acl Sigma|)``; ``hessian_gn = 2 |Sigma| |G|`` (Hessian: + ``gamma |Lambda|``)."""
         d = self.sizes("free")
         return {"E": d.sE, "grad": d.sgrad, "hessian_gn": 2 * d.nS * d.nG}
 
     def estimates(self, exact=True, lam_norm=None):
-        """Estimated relative errors (to :meth:`scales`), a dict: ``cost`` (also P, Sigma), ``E`` (also the
-        natural and Gauss-Newton directions), ``grad``, ``hessian`` (also its products, the Newton
-        direction), ``condition``. ``exact=False``: the free sandwich (an upper bound, no solve);
-        ``lam_norm``: ``|Lambda|_F`` if known (0, the default, is conservative)."""
+        """Estimated relative errors (to :meth:`scales`), a dict: ``cost`` (also P, Sigma), ``E`` (also the natural
+        and Gauss-Newton directions), ``grad``, ``hessian`` (also its products, the Newton direction), ``condition``.
+        ``exact=False``: the free sandwich (upper bound, no solve); ``lam_norm``: ``|Lambda|_F`` (0: conservative)."""
         tier, lam = ("exact" if exact else "free"), (0.0 if lam_norm is None else lam_norm)
         out = {w: self.relative(w, tier, lam) for w in ("cost", "E", "grad", "hessian")}
         out["condition"] = self.first_order(tier)[1].condition
@@ -304,40 +275,32 @@ class PointAccuracy:
             return
         self.checked.add(what)
         bound = warn_rtol(self.pt.lqr.dtype)
-        if self._sizes is None and self.relative(what, "bounds") <= bound:
-            return
-        if what == "hessian" and self.relative(what, "free") <= bound:  # for any |Lambda|
+        if ((self._sizes is None and self.relative(what, "bounds") <= bound)
+                or (what == "hessian" and self.relative(what, "free") <= bound)):  # for any |Lambda|
             return
         lam = lam_norm() if callable(lam_norm) else (0.0 if lam_norm is None else lam_norm)
         if lam is None:
             self.checked.discard(what)
             return
-        if self.relative(what, "free", lam) <= bound:
+        if self.relative(what, "free", lam) <= bound or (est := self.estimates(lam_norm=lam))[what] <= bound:
             return
-        est = self.estimates(exact=True, lam_norm=lam)
-        if est[what] > bound:
-            self.warned = True
-            over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in _NAMES if est[k] > bound)
-            warnings.warn(
-                f"ill-conditioned problem: at this K the estimated relative errors in {self.pt.lqr.dtype} are: "
-                f"{over} (bound {bound:g}; first-order estimates with the Stein condition {est['condition']:.3g} "
-                "and the actual right-hand sides, relative to the size of the terms that cancel; the contract is "
-                "stated in lqrlib.IllConditionedWarning)",
-                IllConditionedWarning,
-                stacklevel=_user_stacklevel(),
-            )
+        self.warned = True
+        over = ", ".join(f"{_NAMES[k]} {est[k]:.2g}" for k in _NAMES if est[k] > bound)
+        warnings.warn(f"ill-conditioned problem: at this K the estimated relative errors in {self.pt.lqr.dtype} are: "
+                      f"{over} (bound {bound:g}; first-order estimates with the Stein condition {est['condition']:.3g}"
+                      " and the actual right-hand sides, relative to the size of the terms that cancel; the contract "
+                      "is stated in lqrlib.IllConditionedWarning)", IllConditionedWarning,
+                      stacklevel=_user_stacklevel())
 
     def check_hvp(self, V, HV):
         """:meth:`check` of the Hessian from products ``HV = (H + gamma Lambda) V`` (``(..., m, n)``):
         ``gamma |Lambda V| / |V|`` (over the batch) stands for ``gamma |Lambda|``; zero ``V`` is not checked."""
         if not self.enabled or "hessian" in self.checked or self.warned:
             return
-        pt = self.pt
-
         def lam_norm():
             with torch.no_grad():
-                nV, nL = torch.stack((_vn(V), _vn(HV - 2 * (pt.G @ V @ pt.Sigma)))).tolist()
-            return None if nV == 0 else nL / (pt.lqr.gamma * nV)
+                nV, nL = torch.stack((_vn(V), _vn(HV - 2 * (self.pt.G @ V @ self.pt.Sigma)))).tolist()
+            return None if nV == 0 else nL / (self.pt.lqr.gamma * nV)
 
         self.check("hessian", lam_norm=lam_norm)
 
@@ -351,15 +314,13 @@ def row_scaling(lqr):
 def gain_forward_error(lqr, K, P):
     """Estimated relative forward error ``|dK| / |K|`` of a Riccati gain ``K`` with value matrix ``P``.
 
-    The residual cannot judge a slow ``K*``: a rounding ``eps D Z D`` (``D = diag(P_ii)^(1/2)``) moves
-    P by ``T*^{-1}(eps D Z D)`` (``T*``, the Stein operator at K*, is the Riccati map's derivative)
-    and K by ``dK = G^{-1} gamma B' dP (A - B K*)``; ``Z``: three random symmetric samples, fixed seed
-    (statistical condition estimation, Kenney and Laub 1994). ``ESTIMATE_FACTOR max |dK| / max(|K|,
-    |G^{-1} gamma B' P A|)``; with rows of B ``2^10`` apart, the smaller of it and its value after
-    :func:`row_scaling`.
+    The residual cannot judge a slow ``K*``: a rounding ``eps D Z D`` (``D = diag(P_ii)^(1/2)``) moves P by
+    ``T*^{-1}(eps D Z D)`` (``T*``, the Stein operator at K*, is the Riccati map's derivative) and K by ``dK =
+    G^{-1} gamma B' dP (A - B K*)``; ``Z``: three random symmetric samples, fixed seed (statistical condition
+    estimation, Kenney and Laub 1994). Returns ``ESTIMATE_FACTOR max |dK| / max(|K|, |G^{-1} gamma B' P A|)``;
+    with rows of B ``2^10`` apart, the smaller of it and its value after :func:`row_scaling`.
     """
-    t = row_scaling(lqr)
-    A, B, K, P = lqr.A, lqr.B, K.detach(), P.detach()
+    t, A, B, K, P = row_scaling(lqr), lqr.A, lqr.B, K.detach(), P.detach()
     est = _gain_error(lqr, A, B, K, P)
     if t.max() / t.min() >= 2.0**10:  # issue 16, case 5
         tt = torch.as_tensor(t, dtype=lqr.dtype, device=lqr.device)
@@ -397,8 +358,7 @@ def _gain_error_free(lqr, K, P, q=None):
     K, P = _plain(K), _plain(P)
     terms = [P.trace(), P.diagonal().abs().max(), _dot(lqr.B, P @ lqr.B), _vn(K)]  # one pass, one transfer
     if q is None:
-        lam = torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)
-        terms += [lam[0], lam[-1]]
+        terms += [*torch.linalg.eigvalsh(lqr.Q + K.mT @ lqr.R @ K)[[0, -1]]]  # lmin, lmax
     v = torch.stack(terms).tolist()
     trP, dmax, tBPB, nK = v[:4]
     if q is None:
@@ -417,12 +377,9 @@ def check_optimal_gain(lqr, K, P, how="optimal_gain"):
     # lmin(Q + K'RK), not lmin(Q): a nearly singular Q (the pendulum's) is seen through K
     if _gain_error_free(lqr, K, P) <= bound or (est := gain_forward_error(lqr, K, P)) <= bound:
         return
-    warnings.warn(
-        f"ill-conditioned problem: {how} returned K* with an estimated relative forward error up to about "
-        f"{est:.2g} in {lqr.dtype} (bound {bound:g}), although its Riccati residual is small: the Riccati "
-        "equation is ill-conditioned at K* (the Stein operator of the closed loop at K*, whose spectral radius "
-        f"rho(sqrt(gamma) (A - B K*)) is {lqr.discounted_radius(K):.12g}, amplifies the rounding of P); the "
-        "contract is stated in lqrlib.IllConditionedWarning",
-        IllConditionedWarning,
-        stacklevel=_user_stacklevel(),
-    )
+    warnings.warn(f"ill-conditioned problem: {how} returned K* with an estimated relative forward error up to about "
+                  f"{est:.2g} in {lqr.dtype} (bound {bound:g}), although its Riccati residual is small: the Riccati "
+                  "equation is ill-conditioned at K* (the Stein operator of the closed loop at K*, whose spectral "
+                  f"radius rho(sqrt(gamma) (A - B K*)) is {lqr.discounted_radius(K):.12g}, amplifies the rounding of "
+                  "P); the contract is stated in lqrlib.IllConditionedWarning", IllConditionedWarning,
+                  stacklevel=_user_stacklevel())

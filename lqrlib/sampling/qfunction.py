@@ -1,12 +1,9 @@
 """Estimators from transitions: LSTD-Q, ``Sigma_K``, sampled directions and Hessian, nominal control.
 
-``Q_K(x, u) = z' Theta z + q0``, ``z = (x, u)``, with ``Theta_uu = G`` and
-``Theta_uu K - Theta_ux = E``: what the natural gradient, Gauss-Newton (Eq 19)
-and Newton need, without ``A`` or ``B``. LSTD-Q (Bradtke, Ydstie and Barto
-1994; Lagoudakis and Parr 2003) solves the Bellman equation in the features
-``phi(z) = ((z_i z_j)_{i<=j}, 1)`` with the instruments ``phi(z_t)``: consistent,
-exact when ``Sigma_w = 0``, free of truncation bias, and off-policy (the same
-transitions evaluate any target gain, smoothly in it).
+``Q_K(x, u) = z' Theta z + q0``, ``z = (x, u)``, ``Theta_uu = G``, ``Theta_uu K - Theta_ux = E``: what natural
+gradient, Gauss-Newton (Eq 19) and Newton need, without ``A``, ``B``. LSTD-Q (Bradtke, Ydstie and Barto 1994;
+Lagoudakis and Parr 2003) solves the Bellman equation in ``phi(z) = ((z_i z_j)_{i<=j}, 1)``, instruments
+``phi(z_t)``: consistent, exact if ``Sigma_w = 0``, no truncation bias, off-policy (any target gain, smoothly).
 """
 
 from __future__ import annotations
@@ -40,17 +37,15 @@ class Transitions:
 
     def moments(self):
         """Their sufficient statistics, a :class:`Moments` (pool batches with ``+``)."""
-        z = torch.cat([self.x, self.u], dim=1)
+        z, costs = torch.cat([self.x, self.u], dim=1), torch.cat([self.c[:, None], _features(self.x)[:, :-1]], 1)
         Phi = _features(z)
-        costs = torch.cat([self.c[:, None], _features(self.x)[:, :-1]], 1)
         return Moments(Phi.mT @ Phi, Phi.mT @ _features(self.x_next), Phi.mT @ costs, z.mT @ z, z.mT @ self.x_next,
                        self.x0.mT @ self.x0, self.x.shape[1], self.u.shape[1], self.count, self.rollouts)
 
 
 @dataclass(frozen=True)
 class Moments:
-    """Sums of ``phi(z) phi(z)'``, ``phi(z) psi(x')'``, ``phi(z) [c, x_i x_j]``, ``z z'``, ``z x''`` over
-    transitions and of ``x0 x0'``: all that LSTD-Q and least squares read. ``a + b`` pools (off-policy)."""
+    """Sums of ``phi(z) phi(z)'``, ``phi(z) psi(x')'``, ``phi(z) [c, x_i x_j]``, ``z z'``, ``z x''``, ``x0 x0'``."""
 
     FF: torch.Tensor
     FN: torch.Tensor
@@ -69,9 +64,8 @@ class Moments:
     def __add__(self, other):
         if (self.n, self.m) != (other.n, other.m):
             raise LQRInputError(f"moments must be of the same (n, m) = {(self.n, self.m)}, got {(other.n, other.m)}")
-        f = ("FF", "FN", "Fc", "ZZ", "ZX", "S0")
-        return Moments(*(getattr(self, k) + getattr(other, k) for k in f), self.n, self.m,
-                       self.count + other.count, self.rollouts + other.rollouts)
+        return Moments(*(getattr(self, k) + getattr(other, k) for k in ("FF", "FN", "Fc", "ZZ", "ZX", "S0")),
+                       self.n, self.m, self.count + other.count, self.rollouts + other.rollouts)
 
     Sigma0 = property(lambda self: self.S0 / self.rollouts, doc="Mean of ``x0 x0'`` over the initial states.")
 
@@ -122,12 +116,11 @@ def _theta_matrix(coef, d):
 def _lift(K):
     """``L(K)`` with ``phi((x, -K x)) = L(K) psi(x)``, ``psi(x) = ((x_a x_b)_{a<=b}, 1)`` (quadratic in K)."""
     m, n = K.shape
-    kw = {"dtype": K.dtype, "device": K.device}
-    Mk = torch.cat([torch.eye(n, **kw), -K])  # z = Mk x
+    Mk = torch.cat([torch.eye(n, dtype=K.dtype, device=K.device), -K])  # z = Mk x
     i, j = torch.triu_indices(n + m, n + m, device=K.device)
     a, b = torch.triu_indices(n, n, device=K.device)
     W = Mk[i][:, a] * Mk[j][:, b] + torch.where(a == b, 0.0, 1.0) * Mk[i][:, b] * Mk[j][:, a]
-    return torch.block_diag(W, torch.ones(1, 1, **kw))
+    return torch.block_diag(W, K.new_ones(1, 1))
 
 
 def _lstd(mo, K, gamma, which=slice(0, 1)):
@@ -151,10 +144,8 @@ def collect_transitions(system, K, n_rollouts, horizon, generator, explore):
 
     Parameters
     ----------
-    system : environment or LQR
-        See :func:`rollout`.
-    K : array_like
-        The behaviour gain.
+    system, K : environment or LQR, array_like
+        See :func:`rollout`; the behaviour gain.
     n_rollouts, horizon, generator : int, int, torch.Generator or int
         Positive counts; the source of randomness.
     explore : float
@@ -173,22 +164,19 @@ def collect_transitions(system, K, n_rollouts, horizon, generator, explore):
     (40, 4)
     """
     env, K = _env_gain(system, K)
-    n_rollouts = check_positive_int(n_rollouts, "n_rollouts")
-    horizon = check_positive_int(horizon, "horizon")
+    n_rollouts, horizon = check_positive_int(n_rollouts, "n_rollouts"), check_positive_int(horizon, "horizon")
     explore = check_positive_float(explore, "explore")
     r = _run_policy(env, K, n_rollouts, horizon, _as_generator(generator, env.device), explore, record=True)
-    n, m = env.n, env.m
-    return Transitions(r.states[:-1].reshape(-1, n), r.inputs.reshape(-1, m), r.costs.reshape(-1),
-                       r.states[1:].reshape(-1, n), r.states[0], n_rollouts)
+    return Transitions(r.states[:-1].flatten(0, 1), r.inputs.flatten(0, 1), r.costs.reshape(-1),
+                       r.states[1:].flatten(0, 1), r.states[0], n_rollouts)
 
 
 def q_function(transitions, K, gamma):
     """LSTD-Q estimate of the Q-function of ``K`` from transitions of any exploring behaviour (off-policy).
 
-    ``[sum_t phi(z_t) (phi(z_t) - gamma phi(z'_t))'] theta = sum_t phi(z_t) c_t`` with
-    ``z'_t = (x_{t+1}, -K x_{t+1})``; ``Theta = [[Q + gamma A'PA, gamma A'PB],
-    [gamma B'PA, R + gamma B'PB]]``, ``q0 = gamma/(1-gamma) tr(P Sigma_w)`` (``P``
-    of Eq 8). Differentiable in ``K`` (the data are fixed).
+    ``[sum_t phi(z_t) (phi(z_t) - gamma phi(z'_t))'] theta = sum_t phi(z_t) c_t``, ``z'_t = (x_{t+1}, -K x_{t+1})``;
+    ``Theta = [[Q + gamma A'PA, gamma A'PB], [gamma B'PA, R + gamma B'PB]]``, ``q0 = gamma/(1-gamma) tr(P
+    Sigma_w)`` (``P`` of Eq 8). Differentiable in ``K`` (the data are fixed).
 
     Parameters
     ----------
@@ -225,9 +213,7 @@ def q_function(transitions, K, gamma):
 def state_covariance(transitions, K, gamma):
     """Off-policy estimate of ``Sigma_K`` (Eq 18): ``Sigma_hat[i, j] = tr(P_ij Sigma0_hat) + q0_ij``.
 
-    ``Sigma_K[i, j]`` is the discounted cost of the stage cost ``x_i x_j``; LSTD
-    with these right-hand sides gives ``P_ij``, ``q0_ij``; ``Sigma0_hat`` is the
-    mean of ``x0 x0'`` over the observed initial states.
+    ``Sigma_K[i, j]``: discounted cost of the stage cost ``x_i x_j`` (LSTD); ``Sigma0_hat``: observed mean ``x0 x0'``.
 
     Parameters
     ----------
@@ -250,11 +236,9 @@ def state_covariance(transitions, K, gamma):
     True
     """
     mo, K = _moments(transitions, K)
-    n = mo.n
-    k = n * (n + 1) // 2
+    n, k = mo.n, mo.n * (mo.n + 1) // 2
     coef, d = _lstd(mo, K, gamma, slice(1, 1 + k))
-    vals = torch.stack([torch.trace(_value(_theta_matrix(coef[:, c], d), K) @ mo.Sigma0) + coef[-1, c]
-                        for c in range(k)])
+    vals = torch.stack([torch.trace(_value(_theta_matrix(c, d), K) @ mo.Sigma0) + c[-1] for c in coef.mT])
     i, j = torch.triu_indices(n, n, device=vals.device)
     S = torch.zeros(n, n, dtype=vals.dtype, device=vals.device).index_put((i, j), vals)
     return S + S.mT - torch.diag(torch.diagonal(S))
@@ -282,8 +266,7 @@ def natural_direction(q):
 def gauss_newton_direction(q):
     """Sampled Gauss-Newton direction ``-G_hat^{-1} E_hat`` (m x n), ``-H^{-1} grad`` with Eq 19's ``H``.
 
-    ``K - G^{-1} E = Theta_uu^{-1} Theta_ux`` is Hewer's policy-iteration step,
-    the policy improvement of Bradtke, Ydstie and Barto (1994).
+    ``K - G^{-1} E = Theta_uu^{-1} Theta_ux``: Hewer's step, the policy improvement of Bradtke, Ydstie and Barto (1994).
 
     Parameters
     ----------
@@ -305,13 +288,9 @@ def gauss_newton_direction(q):
 def sampled_hessian(transitions, K, gamma):
     """Sampled exact Hessian ``J1 + J1' - 2 Sigma_hat kron G_hat`` (Eqs 21-23) at ``K``, from transitions.
 
-    ``J_1 = d vec(2 E_{K'} Sigma_K) / d vec K'`` (Eq 16 differentiated in the
-    first factor only) is ``2 (Sigma kron G) - 2 gamma L``, ``L = (Sigma A_K'
-    kron B') d vec P / d theta``, so the Hessian ``2 (Sigma kron G) - 2 gamma
-    (L + L')`` is ``J_1 + J_1' - 2 (Sigma kron G)``: no derivative of ``Sigma``.
-    ``E_hat(K')`` (LSTD-Q, smooth in ``K'``) is differentiated by autograd;
-    ``Sigma_hat`` is :func:`state_covariance`; all converge at ``O(M^{-1/2})``
-    in the number ``M`` of transitions. The Hessian is mn x mn in vec order.
+    ``J_1 = d vec(2 E_{K'} Sigma_K) / d vec K'`` (Eq 16 differentiated in its first factor) is ``2 (Sigma kron G)
+    - 2 gamma L``, ``L = (Sigma A_K' kron B') d vec P / d theta``, so ``H = 2 (Sigma kron G) - 2 gamma (L + L') =
+    J_1 + J_1' - 2 (Sigma kron G)``: no derivative of ``Sigma``; ``E_hat`` by autograd; ``O(M^{-1/2})`` in M.
 
     Parameters
     ----------
@@ -323,7 +302,8 @@ def sampled_hessian(transitions, K, gamma):
     Returns
     -------
     Estimate
-        ``value``: the symmetric Hessian; ``extra``: ``grad`` (``2 E_hat Sigma_hat``, m x n), ``E``, ``G``, ``Sigma``.
+        ``value``: the symmetric mn x mn Hessian (vec order); ``extra``: ``grad`` (``2 E_hat Sigma_hat``),
+        ``E``, ``G``, ``Sigma`` (:func:`state_covariance`).
 
     Examples
     --------
@@ -345,8 +325,7 @@ def sampled_hessian(transitions, K, gamma):
 def newton_direction(transitions, K, gamma):
     """Sampled exact-Newton descent direction ``D = -H_hat^{-1} grad_hat`` (m x n), to be added: ``K + a D``.
 
-    If the sampled Hessian is not positive definite, ``D`` is the Gauss-Newton
-    direction ``-G_hat^{-1} E_hat`` and ``extra["fallback"]`` is True.
+    Where the sampled Hessian is not positive definite: Gauss-Newton's ``-G_hat^{-1} E_hat``, ``extra["fallback"]``.
 
     Parameters
     ----------
@@ -373,10 +352,8 @@ def newton_direction(transitions, K, gamma):
     H, ex, (m, n) = est.value, est.extra, est.extra["E"].shape
     L, info = torch.linalg.cholesky_ex(H)
     fallback = int(info) != 0
-    if fallback:
-        D = -torch.linalg.solve(ex["G"], ex["E"])
-    else:
-        D = -unvec(torch.cholesky_solve(vec(ex["grad"])[:, None], L)[:, 0], m, n)
+    D = (-torch.linalg.solve(ex["G"], ex["E"]) if fallback
+         else -unvec(torch.cholesky_solve(vec(ex["grad"])[:, None], L)[:, 0], m, n))
     return Estimate(D, est.rollouts, est.transitions, extra=dict(ex, hessian=H, fallback=fallback))
 
 
@@ -439,6 +416,5 @@ def nominal_gain(transitions, Q, R, gamma):
     """
     A_hat, B_hat = identify(transitions)
     eye = torch.eye(A_hat.shape[0], dtype=A_hat.dtype, device=A_hat.device)
-    # Sigma0 and Sigma_w do not change the optimal gain; identity and zero stand in for them
-    K = LQR(A_hat, B_hat, Q, R, eye, 0 * eye, gamma).optimal_gain()
+    K = LQR(A_hat, B_hat, Q, R, eye, 0 * eye, gamma).optimal_gain()  # Sigma0, Sigma_w do not change K*
     return Estimate(K, transitions.rollouts, transitions.count, extra={"A": A_hat, "B": B_hat})

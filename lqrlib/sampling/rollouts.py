@@ -1,8 +1,5 @@
-"""The environment interface (all a learner sees of a system), batched rollouts, truncation bias, zeroth order.
-
-A rollout of horizon ``tau`` returns ``J_tau = sum_{t<tau} gamma^t (x_t'Q x_t + u_t'R u_t)``;
-all trajectories of a batch advance together, one tensor operation per step.
-"""
+"""The environment interface, batched rollouts (of return ``J_tau = sum_{t<tau} gamma^t (x_t'Q x_t +
+u_t'R u_t)``, one tensor operation per step for a whole batch), truncation bias, zeroth order."""
 
 from __future__ import annotations
 
@@ -28,9 +25,8 @@ class Noise:
     Attributes
     ----------
     law : {"gaussian", "student-t"}
-        Standard normal, or multivariate Student-t ``z / sqrt(chi2_dof / dof)``
-        scaled by ``sqrt((dof - 2) / dof)`` to identity covariance (heavy tails,
-        the same second moments).
+        Standard normal, or multivariate Student-t ``z / sqrt(chi2_dof / dof)`` scaled by
+        ``sqrt((dof - 2) / dof)`` to identity covariance (heavy tails, same second moments).
     dof : int
         Degrees of freedom of the Student-t law, at least 3.
 
@@ -72,16 +68,12 @@ def _apply(z, L):
 
 
 class LQRSimulator:
-    """A simulated ``x' = A x + B u + w`` seen only through the environment interface, which is all a learner sees.
+    """A simulated ``x' = A x + B u + w`` seen only through the environment interface, all a learner sees.
 
-    An environment has ``n``, ``m``, ``gamma``, ``dtype``, ``device``,
-    ``reset(batch, generator)`` (initial states, ``(batch, n)``) and ``step(u)``
-    (``(x_next, c)``: next states and the stage costs ``x'Qx + u'Ru`` of the step),
-    no ``A``, ``B``, weights or covariances. Here ``x0 ~ Sigma0^{1/2} z`` and
-    ``w ~ Sigma_w^{1/2} z``. ``gamma`` is the LQR's, in (0, 1), as everywhere
-    in lqrlib (an undiscounted score is the sum of recorded stage costs).
-    ``reset(batch, generator, replicas=k)`` is simulator-only (*common random
-    numbers*): ``k`` blocks of ``batch`` trajectories with the same draws.
+    An environment has ``n``, ``m``, ``gamma`` (in (0, 1)), ``dtype``, ``device``, ``reset(batch,
+    generator)`` (initial states, ``(batch, n)``) and ``step(u)`` (``(x_next, c)``, ``c = x'Qx + u'Ru``),
+    no ``A``, ``B``, weights or covariances. Here ``x0 ~ Sigma0^{1/2} z``, ``w ~ Sigma_w^{1/2} z``; only a
+    simulator has ``reset(batch, generator, replicas=k)``: ``k`` blocks with the same draws (*common random numbers*).
 
     Parameters
     ----------
@@ -112,8 +104,7 @@ class LQRSimulator:
         if not isinstance(noise, (Noise, str)):
             raise LQRInputError(f"noise must be a Noise or one of {_LAWS}, got {noise!r}")
         self.__noise = Noise(noise) if isinstance(noise, str) else noise
-        self.n, self.m, self.gamma = lqr.n, lqr.m, lqr.gamma
-        self.dtype, self.device = lqr.dtype, lqr.device
+        self.n, self.m, self.gamma, self.dtype, self.device = lqr.n, lqr.m, lqr.gamma, lqr.dtype, lqr.device
         self.__x = self.__gen = None
         self.__replicas = self.__batch = 1
 
@@ -140,8 +131,7 @@ class LQRSimulator:
             raise LQRInputError(f"u must have shape ({x.shape[0]}, {self.m}), got {tuple(u.shape)}")
         c = ((x @ self.__Q) * x).sum(-1) + ((u @ self.__R) * u).sum(-1)
         w = _apply(self.__noise.draw((self.__batch, self.n), self.__gen, self.dtype, self.device), self.__Lw)
-        if self.__replicas > 1:
-            w = w.repeat(self.__replicas, 1)
+        w = w.repeat(self.__replicas, 1) if self.__replicas > 1 else w
         self.__x = torch.addmm(w, x, self.__A.mT) + u @ self.__B.mT
         return self.__x, c
 
@@ -193,29 +183,25 @@ def _check_gain(lqr, K, name="K"):
 
 
 def _env_gain(system, K, name="K"):
-    """The environment of ``system`` (an LQR is simulated) and ``K`` as (m, n) or (S, m, n).
-
-    With an LQR ``K`` is checked to be gamma-stabilizing; an environment reveals
-    no model, so only shape and finiteness are (a destabilizing gain shows in the data).
-    """
+    """The environment of ``system`` (an LQR is simulated) and ``K`` as (m, n) or (S, m, n): checked to be
+    gamma-stabilizing with an LQR, else (no model) only its shape and finiteness."""
     if isinstance(system, LQR):
         return LQRSimulator(system), _check_gain(system, K, name)
     for attr in ("reset", "step", "n", "m", "gamma"):
         if not hasattr(system, attr):
             raise LQRInputError(f"system must be an LQR or an environment (reset, step, n, m, gamma); lacks {attr!r}")
     check_gamma(system.gamma)  # one convention: a discount in (0, 1), as in LQR
-    env = system
     try:
-        K = torch.as_tensor(K, dtype=env.dtype, device=env.device)
+        K = torch.as_tensor(K, dtype=system.dtype, device=system.device)
     except (TypeError, ValueError, RuntimeError) as exc:
         raise LQRInputError(f"{name} must be a numeric (m, n) array, got {type(K).__name__}") from exc
-    if K.dim() == 1 and K.numel() == env.m * env.n:
-        K = K.reshape(env.n, env.m).mT  # vec(K) stacks columns
-    if K.shape[-2:] != (env.m, env.n) or K.dim() not in (2, 3):
-        raise LQRInputError(f"{name} must have shape ({env.m}, {env.n}), got {tuple(K.shape)}")
+    if K.dim() == 1 and K.numel() == system.m * system.n:
+        K = K.reshape(system.n, system.m).mT  # vec(K) stacks columns
+    if K.shape[-2:] != (system.m, system.n) or K.dim() not in (2, 3):
+        raise LQRInputError(f"{name} must have shape ({system.m}, {system.n}), got {tuple(K.shape)}")
     if not bool(torch.isfinite(K).all()):
         raise LQRInputError(f"{name} contains NaN or inf entries; expected finite values")
-    return env, K
+    return system, K
 
 
 @dataclass(frozen=True)
@@ -236,14 +222,12 @@ class Rollouts:
 
 
 def _run_policy(env, gains, n_rollouts, horizon, generator, explore=0.0, record=False, replicas=1):
-    """The batched rollout (no validation). ``gains``: one (m, n) gain, or one per rollout
-    ``(replicas * n_rollouts, m, n)``; ``replicas > 1`` replays the same initial states, noises
-    and exploration in ``replicas`` blocks (common random numbers, simulator only)."""
+    """The batched rollout (no validation). ``gains``: (m, n) or ``(replicas * n_rollouts, m, n)``;
+    ``replicas > 1``: blocks with the same draws (common random numbers)."""
     N, per_rollout = n_rollouts, gains.dim() == 3
     x = env.reset(N, generator, replicas) if replicas > 1 else env.reset(N, generator)
     ret = torch.zeros(x.shape[0], dtype=env.dtype, device=env.device)
-    states, inputs, costs = [x], [], []
-    disc = 1.0
+    states, inputs, costs, disc = [x], [], [], 1.0
     for _ in range(horizon):
         u = -(gains * x.unsqueeze(-2)).sum(-1) if per_rollout else -(x @ gains.mT)
         if explore:
@@ -306,9 +290,8 @@ def rollout(system, K, n_rollouts, horizon, generator, explore=0.0, record=False
 def truncation_bias(lqr, K, horizon):
     """``J(K) - E J_tau(K) = gamma^tau (tr(P Sigma_tau) + gamma/(1-gamma) tr(P Sigma_w))``, without exploration.
 
-    The cost-to-go from ``x_tau`` is ``x_tau'P x_tau + gamma/(1-gamma) tr(P Sigma_w)``,
-    and ``Sigma_tau = E x_tau x_tau'`` follows ``Sigma_{t+1} = Acl Sigma_t Acl' + Sigma_w``
-    from ``Sigma0`` (``O(tau n^3)``).
+    The cost-to-go from ``x_tau`` is ``x_tau'P x_tau + gamma/(1-gamma) tr(P Sigma_w)``; ``Sigma_tau =
+    E x_tau x_tau'`` follows ``Sigma_{t+1} = Acl Sigma_t Acl' + Sigma_w`` from ``Sigma0`` (``O(tau n^3)``).
 
     Parameters
     ----------
@@ -327,13 +310,10 @@ def truncation_bias(lqr, K, horizon):
     >>> sampling.truncation_bias(lqr, [[0.1, 0.5]], 200) < 1e-6 < sampling.truncation_bias(lqr, [[0.1, 0.5]], 10)
     True
     """
-    K = _check_gain(lqr, K)
-    horizon = check_positive_int(horizon, "horizon")
-    pt = lqr.at(K)
-    S = lqr.Sigma0.clone()
+    K, horizon = _check_gain(lqr, K), check_positive_int(horizon, "horizon")
+    pt, S, g = lqr.at(K), lqr.Sigma0, lqr.gamma
     for _ in range(horizon):
         S = pt.Acl @ S @ pt.Acl.mT + lqr.Sigma_w
-    g = lqr.gamma
     return float(g**horizon * (torch.trace(pt.P @ S) + g / (1 - g) * torch.trace(pt.P @ lqr.Sigma_w)))
 
 
@@ -341,10 +321,9 @@ def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, t
                           common_random_numbers=False):
     """Estimate ``grad J(K)`` (Eq 16, an m x n matrix) from rollouts at randomly perturbed gains ``K +- U``.
 
-    With ``U`` uniform on the sphere of radius ``r`` in ``R^{mn}``, ``grad J_r(K)
-    = (mn / r^2) E[J(K + U) U] = (mn / (2 r^2)) E[(J(K + U) - J(K - U)) U]`` for
-    the ball-smoothed cost ``J_r`` (Flaxman et al. 2005; Fazel et al. 2018; the
-    two-point form, Malik et al. 2019), each ``J`` one truncated rollout;
+    With ``U`` uniform on the sphere of radius ``r`` in ``R^{mn}``, ``grad J_r(K) = (mn / r^2) E[J(K + U) U]
+    = (mn / (2 r^2)) E[(J(K + U) - J(K - U)) U]`` for the ball-smoothed ``J_r`` (Flaxman et al. 2005;
+    Fazel et al. 2018; two-point: Malik et al. 2019), each ``J`` one truncated rollout;
     ``|grad J_r - grad J| <= (r^2 / 2) sup_{ball(r)} |D^3 J|``.
 
     Parameters
@@ -352,8 +331,8 @@ def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, t
     system : environment or LQR
         Seen only through returns.
     K : array_like, shape (m, n), or torch.Tensor (S, m, n)
-        A gamma-stabilizing gain, or ``S`` gains estimated independently in one
-        batched simulation (choose ``radius`` small enough for ``K +- U`` to stabilize).
+        A gamma-stabilizing gain, or ``S`` gains estimated independently in one batched simulation
+        (``radius`` small enough for ``K +- U`` to stabilize).
     n_directions, radius, horizon : int, float, int
         Random directions ``U`` per gain, smoothing radius ``r``, rollout length ``tau``; positive.
     generator : torch.Generator or int
@@ -361,8 +340,8 @@ def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, t
     two_point : bool
         Two-point (``J(K+U) - J(K-U)``, two rollouts per direction) or one-point smoothing.
     common_random_numbers : bool
-        Simulator only: the rollouts at ``K +- U`` replay the same initial state and
-        noises (``reset`` takes ``replicas``). Default: independent, as on a real system.
+        Simulator only (``reset`` takes ``replicas``): the rollouts at ``K +- U`` replay the same draws.
+        Default: independent, as on a real system.
 
     Returns
     -------
@@ -383,8 +362,7 @@ def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, t
     ((1, 2), 400)
     """
     env, K = _env_gain(system, K)
-    n_directions = check_positive_int(n_directions, "n_directions")
-    radius = check_positive_float(radius, "radius")
+    n_directions, radius = check_positive_int(n_directions, "n_directions"), check_positive_float(radius, "radius")
     horizon = check_positive_int(horizon, "horizon")
     if common_random_numbers and not two_point:
         raise LQRInputError("common_random_numbers needs two_point=True")

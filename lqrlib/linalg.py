@@ -226,7 +226,7 @@ class _SchurFactors:
         self.T, self.U = torch.as_tensor(T).to(**to), torch.as_tensor(U).to(**to)
         # A' = A^H = U T^H U^H = (U J)(J T^H J)(J U^H), J the reversal: J T^H J is upper triangular
         self.T_adj, self.U_adj = (
-            torch.as_tensor(np.ascontiguousarray(x)).to(**to) for x in (T.conj().T[::-1, ::-1], U[:, ::-1])
+            torch.as_tensor(np.array(x, order="C")).to(**to) for x in (T.conj().T[::-1, ::-1], U[:, ::-1])
         )
 
     def solve(self, C, adjoint):

@@ -225,3 +225,15 @@ def test_stein_and_commutation_reject_bad_input():
         SteinSolver(torch.full((3, 3), float("inf"), dtype=torch.float64), 0.9)
     with pytest.raises(LQRInputError, match="m must be a positive integer"):
         commutation(0, 3)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4])
+@pytest.mark.parametrize("adjoint", [False, True])
+def test_schur_path_solves_every_order(n, adjoint):
+    # n = 1 included: the flipped Schur factors of a 1 x 1 matrix are a negative-stride view
+    g = torch.Generator().manual_seed(n)
+    A = 0.3 * torch.randn(n, n, generator=g, dtype=torch.float64)
+    C = torch.eye(n, dtype=torch.float64)
+    X = SteinSolver(A, 0.9, algorithm="schur")._solve(C, adjoint)
+    At = A.mT if adjoint else A
+    assert float((X - 0.9 * At @ X @ At.mT - C).norm()) < 1e-14 * float(X.norm())

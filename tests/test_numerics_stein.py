@@ -227,3 +227,23 @@ class TestIllConditionedWarning:
                 assert max(est[k] for k in ("E", "grad", "hessian")) < 0.5 * warn_rtol(torch.float64)
 
 
+
+
+class TestDoublingErrorModel:
+    """The doubling path's constant grows with the transient growth of its powers (issue 26)."""
+
+    @pytest.mark.parametrize("cond, margin, seed", [(3000, 1e-3, 6), (3000, 1e-4, 6), (1e4, 1e-2, 4), (1000, 1e-3, 5),
+                                                    (300, 1e-2, 0), (30, 1e-4, 1)])
+    def test_values_within_the_path_estimate_or_warned(self, cond, margin, seed):
+        # margin_system(1e-3, cond=3000, seed=6): P, Sigma and the cost were off by 1.3e-6, silently,
+        # against ERROR_FACTOR cond eps; the estimate is now error_factor cond eps
+        lqr, K = oracle.margin_system(margin, cond=cond, seed=seed)
+        ref = oracle.reference(lqr, K, dps=40)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            pt = lqr.at(K)
+            values = {"P": pt.P, "Sigma": pt.Sigma, "cost": pt.cost}
+        warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)
+        err = max(rel(values[k], ref[k]) for k in values)
+        assert err <= pt.stein.error_estimate()
+        assert err <= 1e-6 or warned

@@ -15,8 +15,10 @@ import functools
 import math
 import warnings
 from collections import namedtuple
+from types import SimpleNamespace
 
 import numpy as np
+import scipy.linalg
 import torch
 
 from .errors import IllConditionedWarning, NotStabilizingError
@@ -93,10 +95,10 @@ class Weights:
         self.BBt = lqr.B.detach() @ lqr.B.detach().mT
 
 
-class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo trS tBPB tAPA tASPAS tESE "
+class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nK nB nA nAS nG nG_lo trS tBPB tAPA tASPAS tESE "
                                "sE sE_lo sgrad sgrad_lo")):
     """Norms and traces at a point: upper bounds, ``*_lo`` lower ones (tier 1), or values (``computed``, tier 2):
-    Frobenius norms ``nP``, ``nS``, ``nE``, ``nB``, ``nA`` (``Acl``), ``nAS`` (``Acl Sigma``), ``nG``; ``trS``;
+    Frobenius norms ``nP``, ``nS``, ``nE``, ``nK``, ``nB``, ``nA`` (``Acl``), ``nAS`` (``Acl Sigma``), ``nG``; ``trS``;
     ``tBPB = tr(B'PB)``, ``tAPA = tr(Acl'P Acl)``, ``tASPAS = tr(Sigma Acl'P Acl Sigma)``, ``tESE = <E Sigma,
     E>``; the scales ``sE``, ``sgrad``. ``has_sigma``: False when only E is bounded."""
 
@@ -104,22 +106,22 @@ class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo 
 
     @classmethod
     def bounded(cls, pt, E, S):
-        """Tier 1 from ``|P|``, ``|E|``, ``|K|`` (``|Sigma|`` if ``S``): ``tr X <= n^{1/2} |X|``, ``tr(B'PB) <=
-        |P| |B|^2``, ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (Eq 8), ``|Acl| <= |A| + |B| |K|``, ``|B'P Acl|^2
-        <= tr(B'PB) tr(Acl'P Acl)``, ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|, |E|)``, ``Sigma >= Sigma_eff``,
+        """Tier 1 from ``|P|``, ``|E|``, ``|K|``, ``|Acl|`` (``|Sigma|`` if ``S``): ``tr X <= n^{1/2} |X|``,
+        ``tr(B'PB) <= |P| |B|^2``, ``tr(Acl'P Acl) <= (tr P - tr Q) / gamma`` (Eq 8), ``|B'P Acl|^2 <= tr(B'PB)
+        tr(Acl'P Acl)``, ``|RK| + gamma |B'P Acl| >= max(lmin(R) |K|, |E|)``, ``Sigma >= Sigma_eff``,
         ``|G| >= |R|``."""
         g, w, n, rn = pt.lqr.gamma, pt.lqr._weights, pt.lqr.n, math.sqrt(pt.lqr.n)
-        nP, nE, nK = _norm(pt.P), _norm(E), _norm(pt.K)  # one reduction each: cheaper than stacking
+        nP, nE, nK, nA = _norm(pt.P), _norm(E), _norm(pt.K), _norm(pt.Acl)  # one reduction each: cheaper than stacking
         tBPB = nP * w.nB**2
         tAPA = (max(rn * nP - w.trQ, 0.0) + n * w.eps * (rn * nP + w.trQ)) / g  # plus its own rounding
-        nA, sE, sE_lo = w.nA + w.nB * nK, w.rtop * nK + g * math.sqrt(tBPB * tAPA), max(w.rmin * nK, nE)
+        sE, sE_lo = w.rtop * nK + g * math.sqrt(tBPB * tAPA), max(w.rmin * nK, nE)
         if S is None:  # E only: Sigma's terms unbounded (their branch of each sandwich unused)
             nS, nAS, trS, tASPAS, tESE, sgrad, sgrad_lo = (math.inf,) * 6 + (0.0,)
         else:
             nS = _norm(S)
             nAS, trS, tASPAS, tESE, sgrad, sgrad_lo = (
                 nA * nS, rn * nS, nS**2 * tAPA, nS * nE**2, 2 * nS * sE, 2 * w.sm * sE_lo)
-        return cls(False, S is not None, nP, nS, nE, w.nB, nA, nAS, w.nRF + g * tBPB, w.nRF, trS,
+        return cls(False, S is not None, nP, nS, nE, nK, w.nB, nA, nAS, w.nRF + g * tBPB, w.nRF, trS,
                    tBPB, tAPA, tASPAS, tESE, sE, sE_lo, sgrad, sgrad_lo)
 
     @classmethod
@@ -137,13 +139,13 @@ class Sizes(namedtuple("Sizes", "computed has_sigma nP nS nE nB nA nAS nG nG_lo 
         rP = n * w.eps * nP  # rounding of inner products with P, per unit of the other factor
         sE, sgrad = nRK + nBPA, 2 * (nRKS + nBPAS)
         tAPA = (max(trP - w.trQ - kRK, 0.0) + n * w.eps * (abs(trP) + w.trQ + nK * nRK)) / g
-        return cls(True, True, nP, nS, nE, w.nB, nA, nAS, nG, nG, trS, max(pBB, 0.0) + rP * w.nB**2, tAPA,
+        return cls(True, True, nP, nS, nE, nK, w.nB, nA, nAS, nG, nG, trS, max(pBB, 0.0) + rP * w.nB**2, tAPA,
                    tASPAS + rP * nAS**2, tESE + n * w.eps * nS * nE**2, sE, sE, sgrad, sgrad)
 
 
-class FirstOrder(namedtuple("FirstOrder", "E grad lam hessian_gn condition")):
+class FirstOrder(namedtuple("FirstOrder", "E grad lam hessian_gn condition kappa")):
     """Absolute errors of ``E``, ``grad``, ``lam`` (Lambda, per unit ``|V|``), ``hessian_gn`` (``2 Sigma kron G``);
-    ``condition = max(|W_a|, |W_f|)``."""
+    ``condition = max(|W_a|, |W_f|)``; ``kappa``: the solves' backward error per ``eps |X|`` (:func:`_first_order`)."""
 
     __slots__ = ()
 
@@ -184,18 +186,25 @@ def _exact_factors(pt, E):
 
 
 def _first_order(pt, W, d):
-    """:class:`FirstOrder` from the sandwich factors ``W`` and the sizes ``d``."""
+    """:class:`FirstOrder` from the sandwich factors ``W`` and the sizes ``d``. ``fl(A - BK)`` errs by ``eta =
+    eps |B| |K|`` (cancellation, as for a huge K along B's null space): the residual ``2 gamma |Acl| eta |X|`` it
+    adds to the solve for ``X = P, Sigma`` is ``kappa - 1`` times the solve's own, ``eps |X| (1 + 2 gamma |Acl|^2)``
+    (that of ``F X F'``); and ``gamma |B'P dAcl| <= gamma tr(B'PB)^{1/2} |P|^{1/2} eta`` in E (``2 |Sigma|`` times
+    that in the gradient)."""
     g, eps = pt.lqr.gamma, pt.lqr._weights.eps
     a, f, aB, aA, aAS, fE, fBAS = W
-    dP, dS = eps * d.nP, eps * d.nS  # backward errors of the two solves
-    dE = g * dP * aB * aA + eps * d.sE
-    dgrad = 2 * g * dP * aB * aAS + 2 * dS * fE * math.sqrt(f) + eps * d.sgrad
+    eta = eps * d.nB * d.nK
+    kappa = 1 + 2 * g * d.nA * d.nB * d.nK / (1 + 2 * g * d.nA**2)
+    dP, dS = eps * d.nP * kappa, eps * d.nS * kappa  # backward errors of the two solves
+    dAcl = g * math.sqrt(d.tBPB * d.nP) * eta  # E's own term of fl(A - BK)
+    dE = g * dP * aB * aA + eps * d.sE + dAcl
+    dgrad = 2 * g * dP * aB * aAS + 2 * dS * fE * math.sqrt(f) + eps * d.sgrad + 2 * d.nS * dAcl
     # Lambda V = -2 B' dP[V] Acl Sigma + (2/gamma) E dSigma[V], both linear in E: its error from dE
     # (the dominant, squared-condition term), per unit |V|, L and L'
     dlam = 4 * dE * (2 * aB * aAS + 2 * fBAS)
     dH_gn = 2 * dS * f * d.nG + 2 * d.nS * g * dP * aB**2
     # 0 * inf (a factor that vanishes times one that is not bounded) is not bounded either
-    return FirstOrder(*(math.inf if x != x else x for x in (dE, dgrad, dlam, dH_gn, max(a, f))))
+    return FirstOrder(*(math.inf if x != x else x for x in (dE, dgrad, dlam, dH_gn, max(a, f), kappa)))
 
 
 _NAMES = {"E": "residual E (natural and Gauss-Newton directions)", "grad": "gradient",
@@ -210,7 +219,7 @@ class PointAccuracy:
     def __init__(self, pt):
         self.pt, self.enabled, self.checked, self.warned = pt, pt.lqr.check_accuracy, set(), False
         self._E = self._bounds = self._sizes = None  # _E: the residual, from E's own check (the point stores it after)
-        self._first = {}  # tier -> (its Sizes, FirstOrder)
+        self._first, self._balanced = {}, None  # tier -> (its Sizes, FirstOrder); :meth:`balanced`
 
     def _residual(self):
         return self._E if self._E is not None else self.pt.E  # asking the point runs E's check first
@@ -243,11 +252,11 @@ class PointAccuracy:
         if what == "E" or not d.has_sigma:
             return f * q.E / max(d.sE_lo, tiny) if what == "E" else math.inf
         if what in ("grad", "cost"):
-            return f * (q.grad / max(d.sgrad_lo, tiny) if what == "grad" else q.condition * eps)
+            return f * (q.grad / max(d.sgrad_lo, tiny) if what == "grad" else q.condition * q.kappa * eps)
         sH = max(2 * d.nS * d.nG_lo, tiny)
         if lam_norm is None:
-            return f * max((g * q.lam + q.hessian_gn) / sH, eps * q.condition)
-        lam_term = eps * q.condition * g * lam_norm if lam_norm else 0.0
+            return f * max((g * q.lam + q.hessian_gn) / sH, eps * q.condition * q.kappa)
+        lam_term = eps * q.condition * q.kappa * g * lam_norm if lam_norm else 0.0
         return f * (g * q.lam + q.hessian_gn + lam_term) / (sH + g * lam_norm)
 
     def scales(self):
@@ -262,6 +271,9 @@ class PointAccuracy:
         ``exact=False``: the free sandwich (upper bound, no solve); ``lam_norm``: ``|Lambda|_F`` (0: conservative)."""
         tier, lam = ("exact" if exact else "free"), (0.0 if lam_norm is None else lam_norm)
         out = {w: self.relative(w, tier, lam) for w in ("cost", "E", "grad", "hessian")}
+        if exact and max(out.values()) > warn_rtol(self.pt.lqr.dtype) and (b := self.balanced()) is not self:
+            # the smaller in balanced coordinates (units of the states), there for any |Lambda| (which they move)
+            out = {w: min(v, b.relative(w, "exact")) for w, v in out.items()}
         out["condition"] = self.first_order(tier)[1].condition
         return out
 
@@ -292,6 +304,29 @@ class PointAccuracy:
                       "is stated in lqrlib.IllConditionedWarning)", IllConditionedWarning,
                       stacklevel=_user_stacklevel())
 
+    def balanced(self):
+        """The :class:`PointAccuracy` of this point in the coordinates ``x = D y`` of :func:`balancing` (``Acl``):
+        the errors do not change with the units of the states (exactly, for powers of two), the estimates do."""
+        if self._balanced is None:
+            pt, s = self.pt, self.pt.lqr
+            d = torch.as_tensor(balancing(pt.Acl), dtype=s.dtype, device=s.device)
+            inv, Dy = 1 / d, lambda X: X * d[None, :]  # Dy: X D
+
+            def sim(X, a, b):  # diag(a) X diag(b)
+                return a[:, None] * _plain(X) * b[None, :]
+
+            lqr = SimpleNamespace(A=sim(s.A, inv, d), B=inv[:, None] * s.B, Q=sim(s.Q, d, d), R=s.R,
+                                  Sigma_eff=sim(s.Sigma_eff, inv, inv), gamma=s.gamma, n=s.n, m=s.m, dtype=s.dtype,
+                                  device=s.device, check_accuracy=True)
+            lqr._weights = Weights(lqr)
+            Acl = sim(pt.Acl, inv, d)
+            self._balanced = PointAccuracy(SimpleNamespace(
+                lqr=lqr, K=Dy(_plain(pt.K)), Acl=Acl, P=sim(pt.P, d, d), Sigma=sim(pt.Sigma, inv, inv),
+                E=Dy(_plain(self._residual())), G=_plain(pt.G),
+                stein=SteinSolver(Acl, s.gamma, warn=False, radius=pt.discounted_radius)))
+            self._balanced._balanced = self._balanced  # not balanced again
+        return self._balanced
+
     def check_hvp(self, V, HV):
         """:meth:`check` of the Hessian from products ``HV = (H + gamma Lambda) V`` (``(..., m, n)``):
         ``gamma |Lambda V| / |V|`` (over the batch) stands for ``gamma |Lambda|``; zero ``V`` is not checked."""
@@ -303,6 +338,24 @@ class PointAccuracy:
             return None if nV == 0 else nL / (self.pt.lqr.gamma * nV)
 
         self.check("hessian", lam_norm=lam_norm)
+
+
+def balancing(A):
+    """Powers of two ``d`` that balance ``diag(d)^{-1} A diag(d)`` (LAPACK's gebal, no permutation), a numpy array;
+    the same (to its tolerance) for every ``T^{-1} A T``, ``T`` diagonal."""
+    return scipy.linalg.matrix_balance(_np64(A), permute=False, separate=True)[1][0]
+
+
+def check_stein(pt, stein):
+    """``stein.check_conditioning()`` at a :class:`lqrlib.PolicyPoint`, unless on the Schur path its condition
+    exceeds the bound in the user's coordinates but not in those of :func:`balancing` (units of the states)."""
+    if stein.path == "schur" and stein.error_estimate() > warn_rtol(pt.lqr.dtype):
+        d = torch.as_tensor(balancing(pt.Acl), dtype=pt.Acl.dtype, device=pt.Acl.device)
+        Ab = _plain(pt.Acl) * d[None, :] / d[:, None]
+        if SteinSolver(Ab, pt.lqr.gamma, warn=False, radius=pt.discounted_radius).error_estimate() <= warn_rtol(
+                pt.lqr.dtype):
+            return
+    stein.check_conditioning()
 
 
 def row_scaling(lqr):

@@ -289,7 +289,10 @@ class PolicyPoint:
     @cached_property
     def stein(self):
         """Shared Stein solver for the closed loop (structured backend); stability was decided above."""
-        return SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius, warn=self.lqr.check_accuracy)
+        stein = SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius, warn=False)
+        if self.lqr.check_accuracy:
+            conditioning.check_stein(self, stein)  # issue 26: judged in balanced coordinates too
+        return stein
 
     @cached_property
     def accuracy(self):

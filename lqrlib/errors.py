@@ -107,14 +107,18 @@ class IllConditionedWarning(UserWarning):
     * K* from :func:`lqrlib.riccati.optimal_gain`: ``|K*|``.
 
     Far from K* each scale is within a small factor of the quantity's norm (plain relative error).
-    The warning is emitted when an *estimate* of the error exceeds the bound: ``ERROR_FACTOR * cond *
-    eps`` for P, Sigma, the cost (``cond``: norm of the closed loop's inverse Stein operator,
+    The warning is emitted when an *estimate* of the error exceeds the bound: ``error_factor * cond *
+    eps`` for P, Sigma, the cost (``error_factor``: 20, more on the doubling path for a non-normal
+    loop, :attr:`lqrlib.linalg.SteinSolver.error_factor`; ``cond``: norm of the closed loop's inverse Stein operator,
     :attr:`lqrlib.linalg.SteinSolver.condition` or the literal path's LU,
     :func:`lqrlib.kronecker.checked_solve`); first-order estimates with the actual right-hand sides
     for E, the gradient, the Hessian (``pt.accuracy.estimates()``; ``~cond^2 eps`` when Q or the noise
     misses a slow mode); for K* a statistical estimate of the Stein condition's effect
     (:func:`lqrlib.conditioning.gain_forward_error`), which a small Riccati residual cannot replace.
-    Estimates may be pessimistic, not meant to be below the error (the accuracy chapter measures both).
+    Every estimate counts the rounding of ``A - B K`` itself (``eps |B| |K|``, large for a huge gain),
+    and is taken in the coordinates that balance the closed loop when those give less, so that a
+    change of state units does not change it. Estimates may be pessimistic, not meant to be below
+    the error (the accuracy chapter measures both).
     ``LQR(check_accuracy=False)`` turns the estimates and this warning off.
 
     Examples

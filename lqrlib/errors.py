@@ -55,7 +55,8 @@ class NoStabilizingGainError(LQRInputError):
     No input reaches the unstable state ``x' = 2 x + 0 u + w``:
 
     >>> from lqrlib import LQR
-    >>> lqr = LQR([[2.0]], [[0.0]], [[1.0]], [[1.0]], [[1.0]], [[1.0]], gamma=0.9)
+    >>> one = [[1.0]]
+    >>> lqr = LQR([[2.0]], [[0.0]], one, one, one, one, gamma=0.9)
     >>> try:
     ...     lqr.optimal_gain()
     ... except NoStabilizingGainError as err:
@@ -77,7 +78,8 @@ class RiccatiAccuracyError(LQRInputError):
     ``K = 0`` does not stabilize:
 
     >>> from lqrlib import LQR
-    >>> lqr = LQR([[2.0]], [[1.0]], [[0.0]], [[1.0]], [[1.0]], [[1.0]], gamma=0.9)
+    >>> one = [[1.0]]
+    >>> lqr = LQR([[2.0]], one, [[0.0]], one, one, one, gamma=0.9)
     >>> try:
     ...     lqr.optimal_gain(solver="value_iteration")
     ... except RiccatiAccuracyError as err:
@@ -128,8 +130,9 @@ class IllConditionedWarning(UserWarning):
 
     >>> import warnings
     >>> from lqrlib import LQR
-    >>> lqr = LQR([[1 - 1e-9, 0.0], [0.0, 0.5]], [[0.0], [1.0]], [[0.0, 0.0], [0.0, 1.0]], [[1.0]],
-    ...           [[1.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]], gamma=1 - 1e-12)
+    >>> A, B = [[1 - 1e-9, 0.0], [0.0, 0.5]], [[0.0], [1.0]]
+    >>> Q, I = [[0.0, 0.0], [0.0, 1.0]], [[1.0, 0.0], [0.0, 1.0]]
+    >>> lqr = LQR(A, B, Q, [[1.0]], I, I, gamma=1 - 1e-12)
     >>> with warnings.catch_warnings(record=True) as caught:
     ...     warnings.simplefilter("always")
     ...     g = lqr.grad([[0.0, 0.1]])

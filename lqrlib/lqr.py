@@ -336,7 +336,8 @@ class PolicyPoint:
         ``Acl' = Acl - B D`` in Eq 8 leave ``M = D'E + E'D + D'G D``.
         """
         if not isinstance(other, PolicyPoint) or other.lqr is not self.lqr:
-            raise LQRInputError("other must be a PolicyPoint of the same LQR (from lqr.at(K_new))")
+            raise LQRInputError("other must be a PolicyPoint of the same LQR "
+                                "(from lqr.at(K_new))")
         D = other.K - self.K
         DE = D.mT @ self.E
         M = DE + DE.mT + D.mT @ self.G @ D

@@ -91,7 +91,8 @@ class History:
     Examples
     --------
     >>> from lqrlib import run, systems
-    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton", max_iter=3, grad_tol=None)
+    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton",
+    ...         max_iter=3, grad_tol=None)
     >>> h.iterations, h.gains.shape, type(h.cost).__name__
     (3, (4, 1, 2), 'ndarray')
     """
@@ -167,7 +168,8 @@ def _damped_solve(H, g, damping):
         if int(info) == 0:
             return -torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1), delta
         delta = max(2 * delta, base)
-    raise LQRInputError("diagonal damping did not make the Hessian positive definite in 200 doublings")
+    raise LQRInputError(
+        "diagonal damping did not make the Hessian positive definite in 200 doublings")
 
 
 def _truncated_cg(hvp, g, max_iter):
@@ -385,8 +387,8 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
     Hewer's policy iteration is unit-step Gauss-Newton:
 
     >>> from lqrlib import run, systems
-    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton", line_search="fixed", step_size=1.0,
-    ...         grad_tol=None, tol=1e-10)
+    >>> h = run(systems.pendulum(), [[20.0, 10.0]], "gauss_newton",
+    ...         line_search="fixed", step_size=1.0, grad_tol=None, tol=1e-10)
     >>> h.converged, bool(h.error[-1] < 1e-10)
     (True, True)
     """

@@ -34,7 +34,8 @@ class LinearPolicy:
     Examples
     --------
     >>> from lqrlib import LinearPolicy, systems
-    >>> pt = LinearPolicy([[1.0], [0.5]], 1, 2).at(systems.pendulum(), [20.0])  # K = theta [1, 0.5]
+    >>> policy = LinearPolicy([[1.0], [0.5]], 1, 2)  # K = theta [1, 0.5]
+    >>> pt = policy.at(systems.pendulum(), [20.0])
     >>> pt.K.tolist(), tuple(pt.grad.shape)
     ([[20.0, 10.0]], (1,))
     """

@@ -46,7 +46,8 @@ def closed_loop_response(lqr, K, x0, steps, w=None):
 
     >>> from lqrlib import systems
     >>> lqr = systems.pendulum()
-    >>> x, u = closed_loop_response(lqr, lqr.optimal_gain(), [0.1, 0.0], steps=200)
+    >>> K = lqr.optimal_gain()
+    >>> x, u = closed_loop_response(lqr, K, [0.1, 0.0], steps=200)
     >>> tuple(x.shape), tuple(u.shape), bool(x[-1].abs().max() < 1e-3)
     ((201, 2), (200, 1), True)
     """

@@ -159,7 +159,8 @@ def collect_transitions(system, K, n_rollouts, horizon, generator, explore):
     Examples
     --------
     >>> from lqrlib import sampling, systems
-    >>> tr = sampling.collect_transitions(systems.double_integrator(), [[0.1, 0.5]], 4, 10, 0, explore=1.0)
+    >>> lqr = systems.double_integrator()
+    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 4, 10, 0, 1.0)
     >>> tr.count, tr.rollouts
     (40, 4)
     """
@@ -199,9 +200,12 @@ def q_function(transitions, K, gamma):
     --------
     >>> import torch
     >>> from lqrlib import LQR, sampling, systems
-    >>> di, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
-    >>> clean = LQR(di.A, di.B, di.Q, di.R, di.Sigma0, 0 * di.Sigma_w, di.gamma)  # exact without noise
-    >>> q = sampling.q_function(sampling.collect_transitions(clean, K, 4, 10, 0, explore=1.0), K, clean.gamma)
+    >>> di, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]])
+    >>> # without noise, 40 transitions determine the Q-function exactly
+    >>> no_noise = 0 * di.Sigma_w
+    >>> clean = LQR(di.A, di.B, di.Q, di.R, di.Sigma0, no_noise, di.gamma)
+    >>> tr = sampling.collect_transitions(clean, K, 4, 10, 0, explore=1.0)
+    >>> q = sampling.q_function(tr, K, clean.gamma)
     >>> torch.allclose(q.E, clean.at(K).E, rtol=1e-8)
     True
     """
@@ -230,9 +234,11 @@ def state_covariance(transitions, K, gamma):
     --------
     >>> import torch
     >>> from lqrlib import sampling, systems
-    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
-    >>> S = sampling.state_covariance(sampling.collect_transitions(lqr, K, 2000, 60, 0, 1.0), K, lqr.gamma)
-    >>> bool(torch.linalg.norm(S - lqr.at(K).Sigma) < 0.1 * torch.linalg.norm(lqr.at(K).Sigma))
+    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]])
+    >>> tr = sampling.collect_transitions(lqr, K, 2000, 60, 0, 1.0)
+    >>> S = sampling.state_covariance(tr, K, lqr.gamma)
+    >>> S_true = lqr.at(K).Sigma
+    >>> bool(torch.linalg.norm(S - S_true) < 0.1 * torch.linalg.norm(S_true))
     True
     """
     mo, K = _moments(transitions, K)
@@ -256,7 +262,8 @@ def natural_direction(q):
     --------
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> q = sampling.q_function(sampling.collect_transitions(lqr, [[0.1, 0.5]], 20, 60, 0, 1.0), [[0.1, 0.5]], 0.9)
+    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 20, 60, 0, 1.0)
+    >>> q = sampling.q_function(tr, [[0.1, 0.5]], 0.9)
     >>> bool((sampling.natural_direction(q) == -2 * q.E).all())
     True
     """
@@ -278,7 +285,8 @@ def gauss_newton_direction(q):
     >>> import torch
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> q = sampling.q_function(sampling.collect_transitions(lqr, [[0.1, 0.5]], 20, 60, 0, 1.0), [[0.1, 0.5]], 0.9)
+    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 20, 60, 0, 1.0)
+    >>> q = sampling.q_function(tr, [[0.1, 0.5]], 0.9)
     >>> torch.allclose(q.G @ sampling.gauss_newton_direction(q), -q.E)
     True
     """
@@ -309,17 +317,23 @@ def sampled_hessian(transitions, K, gamma):
     --------
     >>> import torch
     >>> from lqrlib import sampling, systems
-    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
-    >>> H = sampling.sampled_hessian(sampling.collect_transitions(lqr, K, 4000, 60, 0, 1.0), K, lqr.gamma)
-    >>> bool(torch.linalg.norm(H.value - lqr.hessian(K)) < 0.2 * torch.linalg.norm(lqr.hessian(K)))
+    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]])
+    >>> tr = sampling.collect_transitions(lqr, K, 4000, 60, 0, 1.0)
+    >>> H, H_true = sampling.sampled_hessian(tr, K, lqr.gamma), lqr.hessian(K)
+    >>> bool(torch.linalg.norm(H.value - H_true) < 0.2 * H_true.norm())
     True
     """
     mo, K = _moments(transitions, K)
     m, n, K = *K.shape, K.detach()
     q, Sig = q_function(mo, K, gamma), state_covariance(mo, K, gamma)
-    J1 = torch.autograd.functional.jacobian(lambda th: vec(2 * q_function(mo, unvec(th, m, n), gamma).E @ Sig), vec(K))
+
+    def grad_at(th):  # Eq 16 at K' = unvec(th), Sigma_K held fixed
+        return vec(2 * q_function(mo, unvec(th, m, n), gamma).E @ Sig)
+
+    J1 = torch.autograd.functional.jacobian(grad_at, vec(K))
     H = J1 + J1.mT - 2 * torch.kron(Sig, q.G)
-    return Estimate((H + H.mT) / 2, mo.rollouts, mo.count, {"grad": 2 * q.E @ Sig, "E": q.E, "G": q.G, "Sigma": Sig})
+    extra = {"grad": 2 * q.E @ Sig, "E": q.E, "G": q.G, "Sigma": Sig}
+    return Estimate((H + H.mT) / 2, mo.rollouts, mo.count, extra)
 
 
 def newton_direction(transitions, K, gamma):
@@ -343,8 +357,9 @@ def newton_direction(transitions, K, gamma):
     --------
     >>> import torch
     >>> from lqrlib import sampling, systems
-    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]], dtype=torch.float64)
-    >>> D = sampling.newton_direction(sampling.collect_transitions(lqr, K, 400, 60, 0, 1.0), K, lqr.gamma)
+    >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]])
+    >>> tr = sampling.collect_transitions(lqr, K, 400, 60, 0, 1.0)
+    >>> D = sampling.newton_direction(tr, K, lqr.gamma)
     >>> bool(lqr.cost(K + D.value) < lqr.cost(K)), tuple(D.value.shape)
     (True, (1, 2))
     """
@@ -374,9 +389,10 @@ def identify(transitions):
     >>> import torch
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> A, B = sampling.identify(sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, explore=1.0))
-    >>> torch.allclose(A, lqr.A, atol=0.01) and torch.allclose(B, lqr.B, atol=0.01)
-    True
+    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, 1.0)
+    >>> A, B = sampling.identify(tr)
+    >>> [torch.allclose(X, Y, atol=1e-2) for X, Y in ((A, lqr.A), (B, lqr.B))]
+    [True, True]
     """
     mo, _ = _moments(transitions)
     if mo.count < mo.n + mo.m:
@@ -410,8 +426,9 @@ def nominal_gain(transitions, Q, R, gamma):
     --------
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, explore=1.0)
-    >>> lqr.is_stabilizing(sampling.nominal_gain(tr, lqr.Q, lqr.R, lqr.gamma).value)
+    >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, 1.0)
+    >>> K_hat = sampling.nominal_gain(tr, lqr.Q, lqr.R, lqr.gamma).value
+    >>> lqr.is_stabilizing(K_hat)
     True
     """
     A_hat, B_hat = identify(transitions)

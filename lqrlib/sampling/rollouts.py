@@ -33,7 +33,8 @@ class Noise:
     Examples
     --------
     >>> from lqrlib import sampling, systems
-    >>> sampling.LQRSimulator(systems.double_integrator(), noise=sampling.Noise("student-t", dof=4))
+    >>> noise = sampling.Noise("student-t", dof=4)
+    >>> sampling.LQRSimulator(systems.double_integrator(), noise=noise)
     LQRSimulator(n=2, m=1, gamma=0.9, noise=Noise(law='student-t', dof=4))
     """
 
@@ -152,7 +153,8 @@ class Estimate:
     Examples
     --------
     >>> from lqrlib import sampling, systems
-    >>> sampling.rollout(systems.scalar(), [[0.5]], 4, 10, 0).transitions  # each estimator counts its samples
+    >>> # each estimator counts its samples
+    >>> sampling.rollout(systems.scalar(), [[0.5]], 4, 10, 0).transitions
     40
     """
 
@@ -274,7 +276,8 @@ def rollout(system, K, n_rollouts, horizon, generator, explore=0.0, record=False
     --------
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> r = sampling.rollout(lqr, [[0.1, 0.5]], n_rollouts=8, horizon=20, generator=0)
+    >>> r = sampling.rollout(lqr, [[0.1, 0.5]], n_rollouts=8, horizon=20,
+    ...                      generator=0)
     >>> tuple(r.returns.shape), r.transitions
     ((8,), 160)
     """
@@ -307,7 +310,9 @@ def truncation_bias(lqr, K, horizon):
     --------
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> sampling.truncation_bias(lqr, [[0.1, 0.5]], 200) < 1e-6 < sampling.truncation_bias(lqr, [[0.1, 0.5]], 10)
+    >>> K = [[0.1, 0.5]]
+    >>> bias = [sampling.truncation_bias(lqr, K, T) for T in (200, 10)]
+    >>> bias[0] < 1e-6 < bias[1]
     True
     """
     K, horizon = _check_gain(lqr, K), check_positive_int(horizon, "horizon")
@@ -357,7 +362,8 @@ def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, t
     --------
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> est = sampling.zeroth_order_gradient(lqr, [[0.1, 0.5]], 200, 0.05, 60, 0, common_random_numbers=True)
+    >>> est = sampling.zeroth_order_gradient(lqr, [[0.1, 0.5]], 200, 0.05, 60,
+    ...                                      0, common_random_numbers=True)
     >>> tuple(est.value.shape), est.rollouts
     ((1, 2), 400)
     """

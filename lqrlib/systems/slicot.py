@@ -68,7 +68,8 @@ def load_slicot(path, ts=0.01, gamma=0.99, Q=None, R=None, sigma_w=1.0, sigma0=1
     Examples
     --------
     >>> import lqrlib, pathlib
-    >>> path = pathlib.Path(lqrlib.__file__).parent / "data" / "slicot_build.mat"
+    >>> data = pathlib.Path(lqrlib.__file__).parent / "data"
+    >>> path = data / "slicot_build.mat"
     >>> lqr = lqrlib.systems.load_slicot(path, ts=0.02)
     >>> (lqr.n, lqr.m)
     (48, 1)

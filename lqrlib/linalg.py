@@ -484,7 +484,8 @@ def solve_stein(A, C, gamma, adjoint=False, algorithm="auto"):
     >>> A = torch.tensor([[0.5, 1.0], [0.0, 0.5]], dtype=torch.float64)
     >>> C = torch.eye(2, dtype=torch.float64)
     >>> X = solve_stein(A, C, 0.9)
-    >>> bool(torch.allclose(X, solve_stein(A, C, 0.9, algorithm="kronecker")))
+    >>> X_kron = solve_stein(A, C, 0.9, algorithm="kronecker")
+    >>> bool(torch.allclose(X, X_kron))
     True
     """
     if algorithm != "kronecker":

@@ -271,7 +271,8 @@ class PolicyPoint:
     >>> from lqrlib import systems
     >>> lqr = systems.pendulum()
     >>> pt = lqr.at(lqr.optimal_gain())
-    >>> float(pt.cost_difference(lqr.at(1.1 * pt.K))) > 0  # K* is the minimum
+    >>> # K* is the minimum
+    >>> float(pt.cost_difference(lqr.at(1.1 * pt.K))) > 0
     True
     >>> bool(torch.linalg.eigvalsh(pt.hessian).min() > 0)
     True
@@ -336,8 +337,8 @@ class PolicyPoint:
         ``Acl' = Acl - B D`` in Eq 8 leave ``M = D'E + E'D + D'G D``.
         """
         if not isinstance(other, PolicyPoint) or other.lqr is not self.lqr:
-            raise LQRInputError("other must be a PolicyPoint of the same LQR "
-                                "(from lqr.at(K_new))")
+            raise LQRInputError("other must be a PolicyPoint of the same "
+                                "LQR (from lqr.at(K_new))")
         D = other.K - self.K
         DE = D.mT @ self.E
         M = DE + DE.mT + D.mT @ self.G @ D

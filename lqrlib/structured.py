@@ -179,7 +179,8 @@ def transition_term(stein, B, Acl, Sigma, E, gamma, cond_max=COND_MAX, path="aut
             f"path must be 'auto', 'eigenbasis' or 'directions', got {path!r}")
     eig = None
     if path != "directions":  # cond_max=None forces the eigenbasis
-        eig = _eigenbasis(Acl, gamma, stein, cond_max if path == "auto" else None)
+        limit = cond_max if path == "auto" else None
+        eig = _eigenbasis(Acl, gamma, stein, limit)
     if eig is None:
         return _transition_by_directions(stein, B, Acl, Sigma, E, gamma)
     lam, U, Omega = eig

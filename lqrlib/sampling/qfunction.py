@@ -319,7 +319,8 @@ def sampled_hessian(transitions, K, gamma):
     >>> from lqrlib import sampling, systems
     >>> lqr, K = systems.double_integrator(), torch.tensor([[0.1, 0.5]])
     >>> tr = sampling.collect_transitions(lqr, K, 4000, 60, 0, 1.0)
-    >>> H, H_true = sampling.sampled_hessian(tr, K, lqr.gamma), lqr.hessian(K)
+    >>> H = sampling.sampled_hessian(tr, K, lqr.gamma)
+    >>> H_true = lqr.hessian(K)
     >>> bool(torch.linalg.norm(H.value - H_true) < 0.2 * H_true.norm())
     True
     """
@@ -391,7 +392,8 @@ def identify(transitions):
     >>> lqr = systems.double_integrator()
     >>> tr = sampling.collect_transitions(lqr, [[0.1, 0.5]], 50, 20, 0, 1.0)
     >>> A, B = sampling.identify(tr)
-    >>> [torch.allclose(X, Y, atol=1e-2) for X, Y in ((A, lqr.A), (B, lqr.B))]
+    >>> pairs = ((A, lqr.A), (B, lqr.B))
+    >>> [torch.allclose(X, Y, atol=1e-2) for X, Y in pairs]
     [True, True]
     """
     mo, _ = _moments(transitions)

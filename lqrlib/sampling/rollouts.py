@@ -362,8 +362,9 @@ def zeroth_order_gradient(system, K, n_directions, radius, horizon, generator, t
     --------
     >>> from lqrlib import sampling, systems
     >>> lqr = systems.double_integrator()
-    >>> est = sampling.zeroth_order_gradient(lqr, [[0.1, 0.5]], 200, 0.05, 60,
-    ...                                      0, common_random_numbers=True)
+    >>> K = [[0.1, 0.5]]
+    >>> est = sampling.zeroth_order_gradient(lqr, K, 200, 0.05, 60, 0,
+    ...                                      common_random_numbers=True)
     >>> tuple(est.value.shape), est.rollouts
     ((1, 2), 400)
     """

@@ -87,6 +87,8 @@ sphinx:
     # Numbered exercises and collapsible solutions (gated form holds code
     # cells: see book/_ext/README.md).
     - sphinx_exercise
+    # Numbered theorems, lemmas and proofs ({prf:theorem}, {prf:proof}).
+    - sphinx_proof
   # book/_ext/offline_html.py: drops sphinx-thebe's scripts (thebe is off),
   # whose duplicated inline `const THEBE_JS_URL` is a console error on every page.
   local_extensions:

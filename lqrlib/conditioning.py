@@ -22,10 +22,13 @@ import scipy.linalg
 import torch
 
 from .errors import IllConditionedWarning, NotStabilizingError
-from .linalg import SteinSolver, _user_stacklevel, warn_rtol
+from .linalg import SteinSolver, _user_stacklevel, stein_warning, warn_rtol
 
 #: Safety factor on the first-order bounds for the solves' own rounding (as ``linalg.ERROR_FACTOR`` for P, Sigma).
 ESTIMATE_FACTOR = 20.0
+
+#: Up to this many parameters, :meth:`PointAccuracy.check_hvp` forms Lambda for its norm (the Hessian's scale).
+HVP_LAMBDA_SIZE = 64
 
 _vn = torch.linalg.vector_norm
 
@@ -165,24 +168,20 @@ def _free_factors(pt, d):
 
 
 def _exact_factors(pt, E):
-    """The factors of :func:`_free_factors` from four extra Stein solves (powers or Schur factors at hand)."""
+    """The factors of :func:`_free_factors` from Stein solves (``W_f``, ``W_a``: the solver's own, cached)."""
     s, stein = pt.lqr, pt.stein
     B, Acl, E, S = (x.detach() for x in (s.B, pt.Acl, E, pt.Sigma))
     AS = Acl @ S
-    eye = torch.eye(s.n, dtype=s.dtype, device=s.device)
-
-    def solve(X, adjoint):  # no graph, and not watched by the solver's own check
-        with torch.no_grad():
-            if stein.powers is None:
-                return stein._factors.solve(X, adjoint)
-            for F in stein.powers:
-                X = X + (F.mT @ X @ F if adjoint else F @ X @ F.mT)
-            return X
-
-    Wf, WB, WX = solve(torch.stack([eye, B @ B.mT, AS @ AS.mT]), adjoint=False)
-    Wa = solve(eye, adjoint=True)
+    Wf, Wa = stein._identity_solves
+    with torch.no_grad():  # no graph, and not watched by the solver's own check
+        WB, WX = stein._solve(torch.stack([B @ B.mT, AS @ AS.mT]), adjoint=False, graph=False)
     return (_n2((Wa + Wa.mT) / 2), _n2((Wf + Wf.mT) / 2), _root_top(B.mT @ Wa @ B), _root_top(Acl.mT @ Wa @ Acl),
             _root_top(AS.mT @ Wa @ AS), _root_top(E @ Wf @ E.mT), math.sqrt(_n2(WB) * _n2(WX)))
+
+
+def _kappa(g, nA, nB, nK):
+    """The solves' backward error per ``eps |X|`` with ``fl(A - BK)``'s (:func:`_first_order`)."""
+    return 1 + 2 * g * nA * nB * nK / (1 + 2 * g * nA**2)
 
 
 def _first_order(pt, W, d):
@@ -194,7 +193,7 @@ def _first_order(pt, W, d):
     g, eps = pt.lqr.gamma, pt.lqr._weights.eps
     a, f, aB, aA, aAS, fE, fBAS = W
     eta = eps * d.nB * d.nK
-    kappa = 1 + 2 * g * d.nA * d.nB * d.nK / (1 + 2 * g * d.nA**2)
+    kappa = _kappa(g, d.nA, d.nB, d.nK)
     dP, dS = eps * d.nP * kappa, eps * d.nS * kappa  # backward errors of the two solves
     dAcl = g * math.sqrt(d.tBPB * d.nP) * eta  # E's own term of fl(A - BK)
     dE = g * dP * aB * aA + eps * d.sE + dAcl
@@ -304,12 +303,38 @@ class PointAccuracy:
                       "is stated in lqrlib.IllConditionedWarning)", IllConditionedWarning,
                       stacklevel=_user_stacklevel())
 
+    def check_solve(self, X, adjoint):
+        """Warn once if the solve for ``X`` (P: ``adjoint``, Sigma) may miss the bound: ``error_factor kappa |W| eps``
+        (``W``: that solve's ``T^{-1}(I)``; bounded first by the solver's free bound, then ``|X|_F / lmin`` of Q or
+        Sigma_eff), in the user's or :func:`balancing`'s coordinates; a value asked alone is judged as with E."""
+        if not self.enabled or self.warned or self.pt.stein.free_estimate() <= (bound := warn_rtol(self.pt.lqr.dtype)):
+            return
+        pt, w, eps = self.pt, self.pt.lqr._weights, _finfo(self.pt.lqr.dtype)[0]
+        nA, nK = _norm(pt.Acl), _norm(pt.K)
+        f = pt.stein.error_factor * eps * _kappa(pt.lqr.gamma, nA, w.nB, nK)
+        lo = w.q if adjoint else w.sm
+        if (lo > 0 and f * _norm(X) / lo <= bound) or (est := f * pt.stein.conditions()[adjoint]) <= bound:
+            return
+        d, sb = self._balanced_stein
+        fb = sb.error_factor * eps * _kappa(pt.lqr.gamma, _norm(sb.A), _norm(pt.lqr.B / d[:, None]), _norm(pt.K * d))
+        if fb * sb.conditions()[adjoint] <= bound:
+            return
+        self.warned = True
+        stein_warning(pt.stein.conditions()[adjoint], est, bound, pt.stein)
+
+    @functools.cached_property
+    def _balanced_stein(self):
+        """``(d, SteinSolver)``: the powers of two of :func:`balancing` and the balanced closed loop's solver."""
+        d = torch.as_tensor(balancing(self.pt.Acl), dtype=self.pt.lqr.dtype, device=self.pt.lqr.device)
+        Ab = _plain(self.pt.Acl) * d[None, :] / d[:, None]
+        return d, SteinSolver(Ab, self.pt.lqr.gamma, warn=False, radius=self.pt.discounted_radius)
+
     def balanced(self):
         """The :class:`PointAccuracy` of this point in the coordinates ``x = D y`` of :func:`balancing` (``Acl``):
         the errors do not change with the units of the states (exactly, for powers of two), the estimates do."""
         if self._balanced is None:
             pt, s = self.pt, self.pt.lqr
-            d = torch.as_tensor(balancing(pt.Acl), dtype=s.dtype, device=s.device)
+            d = self._balanced_stein[0]
             inv, Dy = 1 / d, lambda X: X * d[None, :]  # Dy: X D
 
             def sim(X, a, b):  # diag(a) X diag(b)
@@ -322,20 +347,24 @@ class PointAccuracy:
             Acl = sim(pt.Acl, inv, d)
             self._balanced = PointAccuracy(SimpleNamespace(
                 lqr=lqr, K=Dy(_plain(pt.K)), Acl=Acl, P=sim(pt.P, d, d), Sigma=sim(pt.Sigma, inv, inv),
-                E=Dy(_plain(self._residual())), G=_plain(pt.G),
-                stein=SteinSolver(Acl, s.gamma, warn=False, radius=pt.discounted_radius)))
+                E=Dy(_plain(self._residual())), G=_plain(pt.G), stein=self._balanced_stein[1]))
             self._balanced._balanced = self._balanced  # not balanced again
         return self._balanced
 
     def check_hvp(self, V, HV):
-        """:meth:`check` of the Hessian from products ``HV = (H + gamma Lambda) V`` (``(..., m, n)``):
-        ``gamma |Lambda V| / |V|`` (over the batch) stands for ``gamma |Lambda|``; zero ``V`` is not checked."""
+        """:meth:`check` of the Hessian from products ``HV = (H + gamma Lambda) V`` (``(..., m, n)``), on the
+        Hessian's scale: ``|Lambda|_F`` (formed once, for ``mn <= HVP_LAMBDA_SIZE``), else ``|Lambda V| / |V|`` over
+        the batch, a lower bound (conservative); zero ``V`` is not checked."""
         if not self.enabled or "hessian" in self.checked or self.warned:
             return
+        pt = self.pt
+
         def lam_norm():
+            if pt.lqr.m * pt.lqr.n <= HVP_LAMBDA_SIZE:
+                return _norm(pt.transition_term)
             with torch.no_grad():
-                nV, nL = torch.stack((_vn(V), _vn(HV - 2 * (self.pt.G @ V @ self.pt.Sigma)))).tolist()
-            return None if nV == 0 else nL / (self.pt.lqr.gamma * nV)
+                nV, nL = torch.stack((_vn(V), _vn(HV - 2 * (pt.G @ V @ pt.Sigma)))).tolist()
+            return None if nV == 0 else nL / (pt.lqr.gamma * nV)
 
         self.check("hessian", lam_norm=lam_norm)
 
@@ -344,18 +373,6 @@ def balancing(A):
     """Powers of two ``d`` that balance ``diag(d)^{-1} A diag(d)`` (LAPACK's gebal, no permutation), a numpy array;
     the same (to its tolerance) for every ``T^{-1} A T``, ``T`` diagonal."""
     return scipy.linalg.matrix_balance(_np64(A), permute=False, separate=True)[1][0]
-
-
-def check_stein(pt, stein):
-    """``stein.check_conditioning()`` at a :class:`lqrlib.PolicyPoint`, unless on the Schur path its condition
-    exceeds the bound in the user's coordinates but not in those of :func:`balancing` (units of the states)."""
-    if stein.path == "schur" and stein.error_estimate() > warn_rtol(pt.lqr.dtype):
-        d = torch.as_tensor(balancing(pt.Acl), dtype=pt.Acl.dtype, device=pt.Acl.device)
-        Ab = _plain(pt.Acl) * d[None, :] / d[:, None]
-        if SteinSolver(Ab, pt.lqr.gamma, warn=False, radius=pt.discounted_radius).error_estimate() <= warn_rtol(
-                pt.lqr.dtype):
-            return
-    stein.check_conditioning()
 
 
 def row_scaling(lqr):

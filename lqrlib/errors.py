@@ -111,8 +111,8 @@ class IllConditionedWarning(UserWarning):
     Far from K* each scale is within a small factor of the quantity's norm (plain relative error).
     The warning is emitted when an *estimate* of the error exceeds the bound: ``error_factor * cond *
     eps`` for P, Sigma, the cost (``error_factor``: 20, more on the doubling path for a non-normal
-    loop, :attr:`lqrlib.linalg.SteinSolver.error_factor`; ``cond``: norm of the closed loop's inverse Stein operator,
-    :attr:`lqrlib.linalg.SteinSolver.condition` or the literal path's LU,
+    loop, :attr:`lqrlib.linalg.SteinSolver.error_factor`; ``cond``: the norm of the inverse Stein operator of the
+    value's own solve, :meth:`lqrlib.linalg.SteinSolver.conditions`, asked alone or not, or the literal path's LU,
     :func:`lqrlib.kronecker.checked_solve`); first-order estimates with the actual right-hand sides
     for E, the gradient, the Hessian (``pt.accuracy.estimates()``; ``~cond^2 eps`` when Q or the noise
     misses a slow mode); for K* a statistical estimate of the Stein condition's effect

@@ -279,12 +279,14 @@ class SteinSolver:
 
     Stability is decided once, by :func:`gamma_stability`; a built solver never refuses.
 
-    Accuracy (:class:`lqrlib.IllConditionedWarning`'s contract): :attr:`condition` is
-    ``|T^{-1}|_2 = |sum_t F^t F'^t|_2`` (about ``1 / (1 - rho^2)`` for normal ``F``, at least
-    ``max_t |F^t|_2^2``); values built on the solves carry a relative error below ``error_factor *
-    condition * eps`` (:attr:`error_factor`: ``ERROR_FACTOR`` on the Schur path, measured up to 14; on
-    the doubling path it grows with the powers' transient growth, :data:`GROWTH_FACTOR`), and the
-    solver warns when that exceeds :func:`warn_rtol` (:meth:`check_conditioning`).
+    Accuracy (:class:`lqrlib.IllConditionedWarning`'s contract): a Stein map is positive, so its
+    inverse's norm induced by ``|.|_2`` is ``|T^{-1}(I)|_2``: ``|sum_t F^t F'^t|_2`` for :meth:`solve`,
+    ``|sum_t F'^t F^t|_2`` for :meth:`solve_adjoint` (:meth:`conditions`; they differ for non-normal
+    ``F``); :attr:`condition` is the larger (about ``1 / (1 - rho^2)`` for normal ``F``). Values built
+    on the solves carry a relative error below ``error_factor * condition * eps`` (:attr:`error_factor`:
+    ``ERROR_FACTOR`` on the Schur path, measured up to 14; on the doubling path it grows with the
+    powers' transient growth, :data:`GROWTH_FACTOR`), and the solver warns when that exceeds
+    :func:`warn_rtol` (:meth:`check_conditioning`).
 
     Parameters
     ----------
@@ -334,10 +336,8 @@ class SteinSolver:
         if radius is None:
             radius = _require_contraction(A, gamma)
         self.A, self.gamma, self._radius = A, gamma, float(radius)
-        self._bound, self._watch, self._what = math.inf, False, "the Stein solves of this closed loop"
+        self._bound = math.inf  # prod_k (1 + |F_k|_F^2) >= condition, free on the doubling path
         self._growth = 1.0  # max_k |F_k|_F^2 / n of the doubling powers
-        #: Largest ``sqrt(n) |X|_F / |C|_F`` seen by a watched solve (0 when not watched).
-        self.amplification = 0.0
         self.powers, self._factors = None, None
         if algorithm != "schur":
             self.powers = self._doubling(A, gamma, max_doublings, torch.finfo(A.dtype).eps)
@@ -381,12 +381,24 @@ class SteinSolver:
         return self._radius
 
     @functools.cached_property
-    def condition(self):
-        """``|T^{-1}|_2 = |sum_t F^t F'^t|_2``, the Stein solve's conditioning (one cached solve, ``C = I``)."""
+    def _identity_solves(self):
+        """``(T^{-1}(I), T_adj^{-1}(I))``, no graph (cached: :mod:`lqrlib.conditioning` reuses them)."""
         eye = torch.eye(self.A.shape[0], dtype=self.A.dtype, device=self.A.device)
         with torch.no_grad():
-            X = self._solve(eye, adjoint=False, graph=False)
-        return float(torch.linalg.eigvalsh((X + X.mT) / 2)[-1])
+            return tuple(self._solve(eye, adjoint=a, graph=False) for a in (False, True))
+
+    def conditions(self):
+        """``(|T^{-1}|_2, |T_adj^{-1}|_2)``: the conditions of :meth:`solve` and :meth:`solve_adjoint`."""
+        return tuple(float(torch.linalg.eigvalsh((W + W.mT) / 2)[-1]) for W in self._identity_solves)
+
+    @property
+    def condition(self):
+        """The larger of :meth:`conditions`."""
+        return max(self.conditions())
+
+    def free_estimate(self):
+        """An upper bound of :meth:`error_estimate` without a solve (doubling path; ``inf`` on Schur)."""
+        return self.error_factor * self._bound * torch.finfo(self.A.dtype).eps
 
     def error_estimate(self):
         """Estimated relative error ``error_factor * condition * eps`` of values built on these solves."""
@@ -400,50 +412,17 @@ class SteinSolver:
         return max(ERROR_FACTOR, GROWTH_FACTOR * math.sqrt(self._growth))
 
     def check_conditioning(self):
-        """Warn (:class:`lqrlib.IllConditionedWarning`) if the solves may miss the accuracy bound.
-
-        Schur path: :attr:`condition` is judged here. Doubling path: the free bound
-        ``prod_k (1 + |F_k|_F^2)`` rules a warning out for most problems; otherwise
-        later solves are watched, and the first whose amplification ``sqrt(n) |X|_F / |C|_F``
-        (a lower bound on :attr:`condition`, close for right-hand sides like ``Sigma_eff``) is over warns.
-        """
+        """Warn (:class:`lqrlib.IllConditionedWarning`) if :meth:`error_estimate` exceeds the bound
+        (on the doubling path unless the free bound ``prod_k (1 + |F_k|_F^2)`` rules it out)."""
         bound = warn_rtol(self.A.dtype)
-        if self.powers is None:
-            est = self.error_estimate()
-            if est > bound:
-                self._warn(self.condition, est, bound)
-        elif self.error_factor * self._bound * torch.finfo(self.A.dtype).eps > bound:
-            self._watch = True
-
-    def _warn(self, cond, est, bound):
-        self._watch = False
-        warnings.warn(
-            f"ill-conditioned problem: {self._what} have condition at least {cond:.3g} (|sum_t F^t F'^t|, "
-            f"F = sqrt(gamma) A, discounted radius {self.discounted_radius:.12g}), so results may carry a relative "
-            f"error up to about {est:.2g} in {self.A.dtype} (bound {bound:g}; solved by "
-            f"{'doubling' if self.powers is not None else 'the Schur method'})",
-            IllConditionedWarning,
-            stacklevel=_user_stacklevel(),
-        )
-
-    def _observe(self, C, X):
-        c = float(torch.linalg.vector_norm(C.detach()))
-        if c == 0:
-            return
-        # sqrt(n): |X|_2 / |C|_2 <= sqrt(n) |X|_F / |C|_F, so the norm does not lower the estimate
-        amp = math.sqrt(self.A.shape[0]) * float(torch.linalg.vector_norm(X.detach())) / c
-        self.amplification = max(self.amplification, amp)
-        est, bound = self.error_factor * amp * torch.finfo(self.A.dtype).eps, warn_rtol(self.A.dtype)
-        if est > bound:
-            self._warn(amp, est, bound)
+        if self.free_estimate() > bound and (est := self.error_estimate()) > bound:
+            stein_warning(self.condition, est, bound, self)
 
     def _solve(self, C, adjoint, graph=True):
         if self.powers is not None:
             X = C
             for F in self.powers:
                 X = X + (F.mT @ X @ F if adjoint else F @ X @ F.mT)
-            if self._watch:
-                self._observe(C, X)
             return X
         return _SchurStein.apply(self.A, C, self._factors, adjoint) if graph else self._factors.solve(C, adjoint)
 
@@ -454,6 +433,15 @@ class SteinSolver:
     def solve_adjoint(self, C):
         """Return ``X`` with ``X - gamma A' X A = C`` (``C`` may be a batch)."""
         return self._solve(C, adjoint=True)
+
+
+def stein_warning(cond, est, bound, stein):
+    """Emit the :class:`lqrlib.IllConditionedWarning` of Stein solves with condition ``cond``."""
+    how = "doubling" if stein.powers is not None else "the Schur method"
+    warnings.warn(f"ill-conditioned problem: the Stein solves of this closed loop have condition at least {cond:.3g} "
+                  f"(|sum_t F^t F'^t|, F = sqrt(gamma) A, discounted radius {stein.discounted_radius:.12g}), so results"
+                  f" may carry a relative error up to about {est:.2g} in {stein.A.dtype} (bound {bound:g}; solved by"
+                  f" {how})", IllConditionedWarning, stacklevel=_user_stacklevel())
 
 
 def solve_stein(A, C, gamma, adjoint=False, algorithm="auto"):

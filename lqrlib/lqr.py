@@ -289,11 +289,8 @@ class PolicyPoint:
 
     @cached_property
     def stein(self):
-        """Shared Stein solver for the closed loop (structured backend); stability was decided above."""
-        stein = SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius, warn=False)
-        if self.lqr.check_accuracy:
-            conditioning.check_stein(self, stein)  # issue 26: judged in balanced coordinates too
-        return stein
+        """Shared Stein solver for the closed loop (structured backend; its values' checks are the point's)."""
+        return SteinSolver(self.Acl, self.lqr.gamma, radius=self.discounted_radius, warn=False)
 
     @cached_property
     def accuracy(self):
@@ -303,12 +300,17 @@ class PolicyPoint:
     @cached_property
     def P(self):
         """Value matrix, Eq 8."""
-        return self._impl.value_matrix(self)
+        return self._checked(self._impl.value_matrix(self), adjoint=True)
 
     @cached_property
     def Sigma(self):
         """Discounted state covariance, Eq 18."""
-        return self._impl.state_covariance(self)
+        return self._checked(self._impl.state_covariance(self), adjoint=False)
+
+    def _checked(self, X, adjoint):
+        if self.backend == "structured":  # the Kronecker solves check themselves
+            self.accuracy.check_solve(X, adjoint)
+        return X
 
     @cached_property
     def cost(self):

@@ -150,3 +150,21 @@ def test_warning_names_the_quantity():
     lqr, K = slow_mode_system(1e-8)
     with pytest.warns(IllConditionedWarning, match=r"gradient [0-9.e+-]+.*terms that cancel"):
         lqr.grad(K)
+
+
+@pytest.mark.parametrize("margin, cond", [(1e-3, 300), (1e-2, 1e3), (1e-4, 30), (1e-3, 3e3), (1e-5, 1)])
+def test_hessian_and_its_products_are_judged_on_one_scale(margin, cond):
+    # issue 26: on a fresh point each, hvp(V) warned where the Hessian did not (|Lambda V| / |V| stood
+    # for |Lambda|); both now use |Lambda|_F, so they warn together, and each is accurate or warned
+    lqr, K = oracle.margin_system(margin, cond=cond)
+    ref = oracle.reference(lqr, K, dps=40)
+    V = torch.ones(lqr.m, lqr.n, dtype=torch.float64)
+    with recorded() as w_h:
+        H = lqr.at(K).hessian
+    with recorded() as w_v:
+        HV = oracle.margin_system(margin, cond=cond)[0].at(K).hvp(V)  # a fresh point
+    assert bool(w_h) == bool(w_v)
+    scale = float(2 * lqr.at(K).Sigma.norm() * lqr.at(K).G.norm() + lqr.gamma * lqr.at(K).transition_term.norm())
+    err_h = np.linalg.norm(H.numpy() - ref["hessian"]) / scale
+    err_v = np.linalg.norm(HV.numpy().reshape(-1, order="F") - ref["hessian"] @ np.ones(lqr.m * lqr.n))
+    assert max(err_h, err_v / (scale * math.sqrt(lqr.m * lqr.n))) <= warn_rtol(torch.float64) or w_h

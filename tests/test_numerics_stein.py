@@ -247,3 +247,44 @@ class TestDoublingErrorModel:
         err = max(rel(values[k], ref[k]) for k in values)
         assert err <= pt.stein.error_estimate()
         assert err <= 1e-6 or warned
+
+
+class TestValueAskedAlone:
+    """P, Sigma or the cost asked alone, on a fresh point, is judged as it is with the gradient (issue 26)."""
+
+    @staticmethod
+    def blind_slow_mode(margin, blind, seed=0):
+        # a normal closed loop (K = 0) with one slow mode at 1 - margin; Q (or Sigma_eff) does not see it
+        rng = np.random.default_rng(seed)
+        O, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        g = 0.9
+        A = O @ np.diag([1 - margin, 0.5, 0.3]) @ O.T / math.sqrt(g)
+        v = O[:, :1]
+        W = np.eye(3) - v @ v.T  # PSD, blind to v
+        Q, S = (W, np.eye(3)) if blind == "Q" else (np.eye(3), W)
+        return LQR(A, rng.standard_normal((3, 1)), Q, np.eye(1), S, S if blind == "Sigma" else np.eye(3), g)
+
+    @pytest.mark.parametrize("margin", [1e-13, 1e-14, 3e-15])
+    @pytest.mark.parametrize("blind", ["Q", "Sigma"])
+    @pytest.mark.parametrize("value", ["P", "Sigma", "cost"])
+    def test_accurate_or_warned(self, margin, blind, value):
+        lqr = self.blind_slow_mode(margin, blind)
+        K = torch.zeros(1, 3, dtype=torch.float64)
+        ref = oracle.reference(lqr, K, dps=60)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            got = getattr(lqr.at(K), value)
+        warned = any(issubclass(w.category, IllConditionedWarning) for w in caught)
+        assert rel(got, ref[value]) <= warn_rtol(torch.float64) or warned
+
+    def test_the_estimate_is_the_gradients(self):
+        # the value's warning fires exactly when the point's cost estimate (asked with the gradient) is over
+        for margin in (1e-3, 1e-8, 1e-13):
+            lqr = self.blind_slow_mode(margin, "Q")
+            K = torch.zeros(1, 3, dtype=torch.float64)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                lqr.at(K).P
+            est = lqr.at(K).accuracy.estimates()["cost"]
+            if abs(math.log(est / warn_rtol(torch.float64))) > 1:  # away from the edge
+                assert bool(caught) == (est > warn_rtol(torch.float64)), (margin, est)

@@ -22,6 +22,7 @@ parts:
     chapters:
       - file: book/sampling
       - file: book/beyond_state_feedback
+      - file: book/structured_at_scale
       - file: book/accuracy
   - caption: Appendix
     numbered: true

@@ -3,6 +3,8 @@ Newton-CG and scipy's BFGS / trust-ncg, measured side by side in one run.
 
     python bench/structured_gains.py            # full run (about 5 minutes on the loaded 2-core dev machine)
     python bench/structured_gains.py --quick    # smoke run (< 30 s)
+    python bench/structured_gains.py --scale    # the building at N = 10, 25, 50, 100 (see scale_main)
+    python bench/structured_gains.py --scale --quick    # the same at N = 4, 8 (< 1 minute)
 
 Two problems (lqrlib.systems):
   building  story_actuator_building(N) (a shear building with one actuator per floor, n = 2N,
@@ -33,11 +35,13 @@ for _p in (_ROOT, _HERE):
         sys.path.insert(0, _p)
 
 import numpy as np
+import scipy.linalg
 import torch
 
 from _common import machine_info, table  # (also puts book/ on sys.path)
 from baselines import classical_iteration, minimize  # the book's baselines (book/baselines.py)
 from lqrlib import OutputFeedback, SparsityPattern, run, systems
+from lqrlib.linalg import SteinSolver
 
 
 def _run(rule, **kw):
@@ -111,9 +115,117 @@ def measure(name, lqr, pol, starts, tol, max_iter, repeats):
     return rows
 
 
+class SteinCount:
+    """Counts the right-hand sides of lqrlib's Stein solves (P, Sigma, and two per Hessian-vector product)."""
+
+    def __init__(self):
+        self.count, self._orig = 0, SteinSolver._solve
+
+    def __enter__(self):
+        def counted(solver, C, adjoint, graph=True):
+            self.count += C.numel() // (C.shape[-1] * C.shape[-2])
+            return self._orig(solver, C, adjoint, graph)
+        SteinSolver._solve = counted
+        return self
+
+    def __exit__(self, *exc):
+        SteinSolver._solve = self._orig
+
+
+def riccati_unit(lqr, repeats=3):
+    """Median seconds of one ``scipy.linalg.solve_discrete_are`` on the discounted system."""
+    A, B, Q, R = (x.detach().numpy() for x in (lqr.A, lqr.B, lqr.Q, lqr.R))
+    g, times = math.sqrt(lqr.gamma), []
+    for _ in range(repeats):
+        a = time.perf_counter()
+        scipy.linalg.solve_discrete_are(g * A, g * B, Q, R)
+        times.append(time.perf_counter() - a)
+    return statistics.median(times)
+
+
+#: name -> (callable(lqr, pol, theta0, tol, max_iter) -> History, max_iter, largest N it runs at)
+SCALE_METHODS = {
+    "Newton-CG (preconditioned, hvp)": (_run("newton_cg"), 100, 1000),
+    "Newton (assembled Hessian)": (_run("newton"), 100, 25),
+    "Newton or Gauss-Newton": (_run("newton_gn"), 100, 25),
+    "Gauss-Newton (Armijo) = Moerder-Calise": (_run("gauss_newton"), 100, 1000),
+    "scipy L-BFGS-B": (lambda lqr, p, t, tol, it: minimize(lqr, p, t, "L-BFGS-B", grad_tol=tol, max_iter=it),
+                       3000, 1000),
+    "scipy trust-ncg (hvp)": (lambda lqr, p, t, tol, it: minimize(lqr, p, t, "trust-ncg", grad_tol=tol,
+                                                                  max_iter=it), 200, 1000),
+}
+CG, LBFGS, LOOSE = "Newton-CG (preconditioned, hvp)", "scipy L-BFGS-B", 1e-6
+
+
+def time_to(h, tol):
+    """Seconds until ``h`` first had a relative gradient ``<= tol`` (inf if never)."""
+    hit = np.flatnonzero(h.relative_grad <= tol)
+    return float(h.time[hit[0]]) if hit.size else math.inf
+
+
+def scale_main(args):
+    """The building at scale: Riccati units, Stein solves and iterations to a relative gradient of 1e-8.
+
+    story_actuator_building(N), SparsityPattern(neighbour_pattern(N, 1)), theta0 = 0.1 N(0, I) (seeded,
+    redrawn until gamma-stabilizing); one run per start (medians over starts); the unit is the median of
+    three scipy.linalg.solve_discrete_are on the same system, timed in the same run. L-BFGS-B's line search
+    compares rounded costs and stops short of 1e-8 here, so it is also compared at 1e-6, from the same runs
+    (the first iterate at or below it). For a sparsity
+    pattern the classical iteration's step (E Sigma = 0 on the pattern, P and Sigma frozen) is the
+    Gauss-Newton step, so Moerder and Calise's step control is Gauss-Newton with Armijo (one row).
+    ``--slow-starts`` caps the starts of the methods other than Newton-CG at the largest N.
+    """
+    sizes = (4, 8) if args.quick else (10, 25, 50, 100)
+    tol, summary = 1e-8, []
+    for N in sizes:
+        lqr, pol, starts = next(iter(problems(N, 2 if args.quick else args.starts).values()))
+        unit = riccati_unit(lqr)
+        print(f"\n== N = {N}: n = {lqr.n}, m = {lqr.m}, p = {pol.p}; one Riccati solve (scipy DARE) = "
+              f"{unit:.3g} s; {len(starts)} starts ==")
+        res = {}
+        for name, (fn, cap, largest) in SCALE_METHODS.items():
+            if N > largest:
+                continue
+            use = starts if name == CG or N < max(sizes) else starts[:args.slow_starts]
+            rows = []
+            for t0 in use:
+                with SteinCount() as sc:
+                    a = time.perf_counter()
+                    h = fn(lqr, pol, t0, tol, cap)
+                    sec = time.perf_counter() - a
+                rows.append({"h": h, "sec": sec, "units": sec / unit, "stein": sc.count})
+            res[name] = rows
+        for rows in res.values():
+            for r in rows:
+                r["tight"], r["loose"] = time_to(r["h"], tol) / unit, time_to(r["h"], LOOSE) / unit
+        out = []
+        for name, rows in res.items():
+            conv = [r for r in rows if r["h"].converged]
+            ratio, ratio6 = (_median([res[LBFGS][i][key] / r[key] for i, r in enumerate(rows[:len(res[LBFGS])])
+                                      if math.isfinite(r[key] + res[LBFGS][i][key])]) for key in ("tight", "loose"))
+            out.append([name, f"{len(conv)}/{len(rows)}", f"{_median([r['h'].iterations for r in conv]):.0f}",
+                        f"{_median([r['stein'] for r in conv]):.0f}", f"{_median([r['sec'] for r in conv]):.3g}",
+                        f"{_median([r['units'] for r in conv]):.3g}", f"{ratio:.3g}",
+                        f"{_median([r['loose'] for r in rows if math.isfinite(r['loose'])]):.3g}", f"{ratio6:.3g}",
+                        f"{max(r['h'].relative_grad[-1] for r in rows):.1e}"])
+        print(table(["method", "reached", "iterations", "Stein solves", "seconds", "Riccati units",
+                     "L-BFGS-B / it", "units to 1e-6", "L-BFGS-B / it (1e-6)", "worst final"], out))
+        print("L-BFGS-B stop reasons: " + "; ".join(sorted({r["h"].reason for r in res[LBFGS]})))
+        cg = res[CG]
+        summary.append((N, sum(r["h"].converged and r["units"] <= 50 for r in cg), len(cg),
+                        max(r["units"] for r in cg), min((res[LBFGS][i]["loose"] / r["loose"] for i, r in
+                                                          enumerate(cg[:len(res[LBFGS])])), default=math.nan)))
+    print("\n== Newton-CG: starts to 1e-8 within 50 Riccati units; the worst; the least L-BFGS-B time / its ==")
+    for N, ok, k, worst, least in summary:
+        print(f"N = {N:3d}: {ok}/{k} starts within 50 units (worst {worst:.3g}); "
+              f"L-BFGS-B / Newton-CG time to 1e-6 >= {least:.3g}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="3 starts, 4 stories, 1 repeat")
+    ap.add_argument("--scale", action="store_true", help="the building at N = 10, 25, 50, 100 (scale_main)")
+    ap.add_argument("--slow-starts", type=int, default=10, help="starts of the other methods at the largest N")
     ap.add_argument("--stories", type=int, default=6)
     ap.add_argument("--starts", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3)
@@ -124,6 +236,8 @@ def main(argv=None):
     if args.threads:
         torch.set_num_threads(args.threads)
     print("\n".join(machine_info()))
+    if args.scale:
+        return scale_main(args)
     tol = 1e-8
     caps = {"gradient": 300 if args.quick else 2000}
     verdict = {}

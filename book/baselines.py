@@ -139,6 +139,8 @@ def _scipy_options(method, max_iter):
     options = {"maxiter": max_iter, "gtol": 1e-300}
     if method == "BFGS":
         options["norm"] = 2
+    if method == "L-BFGS-B":  # no test on the relative decrease of J either (it stops near 1e-7)
+        options["ftol"] = 0.0
     return options
 
 

@@ -6,8 +6,9 @@ gradient preconditioned by the Fisher proxy ``Sigma kron I`` (Fazel et al. 2018)
 ``-H^{-1} grad J`` (H of Eq 19), ``-G^{-1} E`` in K; at unit step Hewer's (1971) policy iteration. ``newton``:
 ``-(H + gamma Lambda + delta I)^{-1} grad J`` (Eq 21), ``damping`` ``"diagonal"`` (delta doubled until Cholesky
 succeeds), ``"eigen"`` (floored absolute eigenvalues; Nocedal & Wright 2006, Sec. 3.4) or ``"none"``.
-``newton_cg``: Newton by truncated CG. ``newton_gn``: the better unit Newton or Gauss-Newton step, else
-Gauss-Newton with the line search.
+``newton_cg``: Newton by truncated CG from Hessian-vector products, preconditioned by H. ``newton_gn``: the
+unit Newton step, or the unit Gauss-Newton step where it is clearly better, else Gauss-Newton with the line
+search. Every Armijo test is the cost-difference identity along the exact step ``a K(d)``.
 """
 
 from __future__ import annotations
@@ -172,23 +173,30 @@ def _damped_solve(H, g, damping):
         "diagonal damping did not make the Hessian positive definite in 200 doublings")
 
 
-def _truncated_cg(hvp, g, max_iter):
-    """Truncated CG on ``Hess d = -g`` (Nocedal & Wright 2006, Alg. 7.1) to residual ``min(0.5, sqrt|g|) |g|``.
+def _truncated_cg(hvp, g, max_iter, precondition=None, rel=math.inf):
+    """Truncated CG on ``Hess d = -g``, preconditioned by ``precondition(r) = M^{-1} r`` (Nocedal & Wright 2006,
+    Algs. 7.1, 5.3), to residual ``min(0.5, sqrt|g|, sqrt(rel)) |g|`` (``rel``: the relative gradient).
 
-    Returns ``(d, negative curvature met)``; on negative curvature ``d`` is the iterate so far (``-g`` at first)."""
+    Returns ``(d, negative curvature met)``; on negative curvature ``d`` is the iterate so far (first:
+    ``-M^{-1} g``)."""
     gn = float(g.norm())
-    eta = min(0.5, math.sqrt(gn)) * gn
-    d, r, p = torch.zeros_like(g), g.clone(), -g
+    eta = min(0.5, math.sqrt(gn), math.sqrt(rel)) * gn
+    M = precondition or (lambda r: r)
+    d, r = torch.zeros_like(g), g.clone()
+    z = M(r)
+    p, rz = -z, float(r @ z)
     for k in range(max_iter):
         Hp = hvp(p)
         curv = float(p @ Hp)
         if curv <= 0:
-            return (-g if k == 0 else d), True
-        alpha = float(r @ r) / curv
-        d, r_new = d + alpha * p, r + alpha * Hp
-        if float(r_new.norm()) <= eta:
+            return (-z if k == 0 else d), True
+        alpha = rz / curv
+        d, r = d + alpha * p, r + alpha * Hp
+        if float(r.norm()) <= eta:
             break
-        p, r = -r_new + (float(r_new @ r_new) / float(r @ r)) * p, r_new
+        z = M(r)
+        rz, rz_old = float(r @ z), rz
+        p = -z + (rz / rz_old) * p
     return d, False
 
 
@@ -202,7 +210,7 @@ def _direction(tp, rule, damping):
         return tp.gauss_newton_direction(), 0.0, False
     if rule in ("newton", "newton_gn"):
         return (*_damped_solve(tp.hessian, tp.grad, damping), False)
-    d, negative = _truncated_cg(tp.hvp, tp.grad, 2 * tp.grad.numel())
+    d, negative = _truncated_cg(tp.hvp, tp.grad, 2 * tp.grad.numel(), tp.gauss_newton_solve, relative_gradient(tp))
     return d, 0.0, negative
 
 
@@ -213,10 +221,9 @@ def direction(pt, rule, damping="diagonal"):
     ----------
     pt : PolicyPoint or ThetaPoint
         From :meth:`lqrlib.LQR.at` (the direction is ``(m, n)``) or :meth:`lqrlib.LinearPolicy.at` (length ``p``).
-    rule : str
-        ``gradient``, ``natural``, ``gauss_newton``, ``newton`` or ``newton_cg`` (see :func:`run`).
-    damping : {"diagonal", "eigen", "none"}
-        Newton's rule for an indefinite Hessian.
+    rule, damping : str
+        ``gradient``, ``natural``, ``gauss_newton``, ``newton`` or ``newton_cg`` (see :func:`run`); Newton's
+        rule for an indefinite Hessian, ``"diagonal"``, ``"eigen"`` or ``"none"``.
 
     Examples
     --------
@@ -244,18 +251,16 @@ def _point_or_none(lqr, K):
 def armijo_step(lqr, pt, D, initial, params=Armijo()):
     """Backtracking along ``D``: the first ``a = initial shrink^i`` with a gamma-stabilizing gain that passes Armijo.
 
-    ``J(K + a D) - J(K) <= c a <grad J, D> (+ slack |J(K)|)``, the difference by the performance-difference
-    identity, not two rounded costs (near K* the decrease is below the rounding of ``J``). Returns
-    ``(step, point)``, or ``(None, None)`` when no trial passed or ``D`` is not a descent direction.
+    ``J(K + a D) - J(K) <= c a <grad J, D> (+ slack |J(K)|)``, the difference by the identity along the exact
+    step ``a D``, not two rounded costs (near K* the decrease is below the rounding of ``J``). Returns ``(step,
+    point)``, or ``(None, None)`` when no trial passed or ``D`` is not a descent direction.
 
     Parameters
     ----------
     lqr, pt : LQR, PolicyPoint
         The system and the current point ``lqr.at(K)``.
-    D, initial : torch.Tensor (m, n), float
-        The direction and the first trial step.
-    params : Armijo
-        Line-search parameters.
+    D, initial, params : torch.Tensor (m, n), float, Armijo
+        The direction, the first trial step and the line-search parameters.
 
     Examples
     --------
@@ -273,22 +278,32 @@ def armijo_step(lqr, pt, D, initial, params=Armijo()):
     a = initial
     for _ in range(params.tries):
         new = _point_or_none(lqr, pt.K + a * D)
-        if new is not None and float(pt.cost_difference(new)) <= params.c * a * slope + allowance:
+        if new is not None and _identity(pt, new, a * D) <= params.c * a * slope + allowance:
             return a, new
         a *= params.shrink
     return None, None
 
 
+def _identity(pt, new, D):
+    """``J(new) - J(pt)`` by the identity of :meth:`lqrlib.PolicyPoint.cost_difference` along the exact step ``D``,
+    not ``new.K - pt.K``: its rounding (off a class ``K = F C``) meets ``E Sigma``, nonzero at a structured optimum."""
+    DE = D.mT @ pt.E
+    return float((new.Sigma * (DE + DE.mT + D.mT @ pt.G @ D)).sum())
+
+
 def _better_unit_step(lqr, tp, d_newton, d_gn, c):
-    """Of the unit Newton and Gauss-Newton steps, ``(cost change, d, point)`` of the lower one passing Armijo."""
-    best = None
+    """``(d, point)`` of the unit Newton or Gauss-Newton step passing Armijo, or None: Gauss-Newton only if both
+    pass and the identity ranks it lower by more than a margin (``1e-3`` of Newton's decrease ``+ 64 eps |J|``)."""
+    passed = []
     for d in (d_newton, d_gn):
         slope = float(tp.grad @ d)
-        new = _point_or_none(lqr, tp.K + tp.policy.gain(d)) if slope < 0 else None
-        diff = math.inf if new is None else float(tp.point.cost_difference(new))
-        if diff <= c * slope and (best is None or diff < best[0]):
-            best = (diff, d, new)
-    return best
+        D = tp.policy.gain(d)
+        new = _point_or_none(lqr, tp.K + D) if slope < 0 else None
+        diff = math.inf if new is None else _identity(tp.point, new, D)
+        passed.append((diff, d, new) if diff <= c * slope else None)
+    newton, gn = passed
+    margin = newton and 1e-3 * abs(newton[0]) + 64 * torch.finfo(tp.K.dtype).eps * abs(float(tp.cost))
+    return newton[1:] if newton is not None and (gn is None or gn[0] >= newton[0] - margin) else gn and gn[1:]
 
 
 def _start(lqr, policy, start):
@@ -314,17 +329,17 @@ def _update(lqr, tp, d, rule, line_search, a0, armijo):
         d_gn = tp.gauss_newton_direction()
         best = _better_unit_step(lqr, tp, d, d_gn, armijo.c)
         if best is not None:
-            return ThetaPoint(tp.policy, best[2], tp.theta + best[1]), 1.0, 2
+            return ThetaPoint(tp.policy, best[1], tp.theta + best[0]), 1.0, 2
         new, a, used = _update(lqr, tp, d_gn, "gauss_newton", line_search, a0, armijo)
         return new, a, used + 2
-    D = tp.policy.gain(d)
+    pol, D = tp.policy, tp.policy.gain(d)  # trials at K + a K(d), the identity along the exact a K(d)
     if line_search == "fixed":
         new, a = _point_or_none(lqr, tp.K + a0 * D), a0
     else:
         a, new = armijo_step(lqr, tp.point, D, a0, armijo)
     if new is None:
         return None, None, 1 if line_search == "fixed" else armijo.tries
-    return ThetaPoint(tp.policy, new, tp.theta + a * d), a, 1 + round(math.log(a / a0) / math.log(armijo.shrink))
+    return ThetaPoint(pol, new, tp.theta + a * d), a, 1 + round(math.log(a / a0) / math.log(armijo.shrink))
 
 
 def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol, K_star, max_iter, armijo):
@@ -350,28 +365,23 @@ def run(lqr, start, rule, policy=None, line_search="armijo", step_size=None, dam
 
     Parameters
     ----------
-    lqr : LQR
-        The system.
-    start : array_like
-        Gamma-stabilizing ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain, else ``theta0`` (length ``p``).
+    lqr, start : LQR, array_like
+        The system; a gamma-stabilizing ``K0`` (``(m, n)`` or ``vec(K0)``) for the full gain, else ``theta0``.
     rule : str
         A rule of :mod:`lqrlib.optimizers`: ``gradient``, ``natural``, ``gauss_newton``, ``newton``, ...
     policy : LinearPolicy, optional
         The parametrization; :class:`FullGain` (state feedback) by default.
-    line_search : {"armijo", "fixed"}
-        :func:`armijo_step` (stabilizing trials only) or a constant step.
-    step_size : float, optional
-        The first Armijo trial or the fixed step; by default 1e-2 (gradient), 0.5 (natural), 1.
+    line_search, step_size : {"armijo", "fixed"}, float, optional
+        :func:`armijo_step` (stabilizing trials only) or a constant step; the first Armijo trial or the fixed
+        step, by default 1e-2 (gradient), 0.5 (natural), 1.
     damping : {"diagonal", "eigen", "none"}
         Newton's rule for an indefinite Hessian.
     grad_tol, tol : float or None
         Tolerances on :func:`relative_gradient` and on ``|K - K*|_F`` (None: no such test).
     K_star : array_like, optional
         The optimum for ``History.error``; :meth:`LQR.optimal_gain` when ``tol`` is given without it.
-    max_iter : int
-        Largest number of updates (0 returns the start only).
-    armijo : Armijo
-        Line-search parameters.
+    max_iter, armijo : int, Armijo
+        Largest number of updates (0 returns the start only); the line-search parameters.
     diagnostics : bool
         Record the Hessian's Lambda share and smallest eigenvalue for every rule (always for Newton's; untimed).
 

@@ -101,7 +101,10 @@ class LinearPolicy:
         return self.pullback_matrix(2 * torch.kron(pt.Sigma, pt.G))
 
     def _gauss_newton_direction(self, tp):
-        return -torch.linalg.solve(tp.gauss_newton, tp.grad)
+        return -tp.gauss_newton_solve(tp.grad)
+
+    def _gauss_newton_solve(self, tp, r):
+        return torch.cholesky_solve(r.unsqueeze(-1), tp._gn_factor).squeeze(-1)
 
     def _natural_direction(self, tp):
         S = tp.point.Sigma  # the Fisher proxy Sigma kron I, pulled back
@@ -155,6 +158,10 @@ class FullGain(LinearPolicy):
         # (2 Sigma kron G)^{-1} vec(2 E Sigma) = vec(G^{-1} E): no mn x mn solve
         return -vec(torch.linalg.solve(tp.point.G, tp.point.E))
 
+    def _gauss_newton_solve(self, tp, r):  # (2 Sigma kron G)^{-1} vec(X) = vec(G^{-1} X Sigma^{-1}) / 2
+        pt = tp.point
+        return vec(torch.linalg.solve(pt.Sigma, torch.linalg.solve(pt.G, unvec(r, self.m, self.n)).mT).mT) / 2
+
     def _natural_direction(self, tp):
         return -2 * vec(tp.point.E)
 
@@ -187,9 +194,26 @@ class SparsityPattern(LinearPolicy):
             raise LQRInputError("mask must free at least one entry of K")
         m, n = mask.shape
         self.index = torch.as_tensor(np.flatnonzero(mask.T.ravel()))  # vec order: i + j*m
-        L = torch.zeros(m * n, self.index.numel(), dtype=torch.float64)
-        L[self.index, torch.arange(self.index.numel())] = 1.0
-        super().__init__(L, m, n)
+        self.m, self.n, self.p = m, n, self.index.numel()  # L: columns of I, full rank; built when asked
+        self._rows, self._cols = self.index % m, self.index // m
+
+    def L(self, dtype=torch.float64, device=None):
+        L = torch.zeros(self.m * self.n, self.p, dtype=dtype, device=device)
+        return L.index_put_((self.index.to(L.device), torch.arange(self.p, device=L.device)), L.new_ones(()))
+
+    def pullback_matrix(self, H):
+        return H[self.index[:, None], self.index[None, :]]
+
+    def gain(self, theta):
+        K = theta.new_zeros(*theta.shape[:-1], self.m * self.n)
+        return unvec(K.index_copy(-1, self.index.to(theta.device), theta), self.m, self.n)
+
+    def pullback(self, X):
+        return vec(X)[..., self.index]
+
+    def _gauss_newton(self, pt):  # entries 2 Sigma[j, l] G[i, k] of the free (i, j), (k, l)
+        i, j = self._rows, self._cols
+        return 2 * pt.Sigma[j[:, None], j[None, :]] * pt.G[i[:, None], i[None, :]]
 
 
 class OutputFeedback(LinearPolicy):
@@ -266,6 +290,14 @@ class ThetaPoint:
     def hvp(self, v):
         """Exact Hessian in ``theta`` times ``v`` (``(..., p)``): ``L' vec(Hess_K[K(v)])``."""
         return self.policy.pullback(self.point.hvp(self.policy.gain(v)))
+
+    @cached_property
+    def _gn_factor(self):
+        return torch.linalg.cholesky(self.gauss_newton)
+
+    def gauss_newton_solve(self, r):
+        """``H_theta^{-1} r``: Newton-CG's preconditioner (closed form for the full gain, else a cached Cholesky)."""
+        return self.policy._gauss_newton_solve(self, r)
 
     def gauss_newton_direction(self):
         """``-H_theta^{-1} grad_theta`` (for output feedback, the classical step minus ``theta``)."""

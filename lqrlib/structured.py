@@ -2,24 +2,21 @@
 
 Two ideas replace the dense Kronecker solves of :mod:`lqrlib.kronecker`:
 
-* every Stein equation (Eqs 8 and 18, and the directional derivatives of P
-  and Sigma) is solved by doubling with powers of the closed loop that are
-  computed once per gain (:class:`lqrlib.linalg.SteinSolver`);
-* the transition term Lambda (Eqs 21-23) is contracted in the eigenbasis of
-  the closed loop, where ``T^{-1}`` is the elementwise kernel
-  ``1 / (1 - gamma lambda_p lambda_q)``; that gives the whole
-  ``mn x mn`` matrix in ``O(m^2 n^3)``. If the eigenvector matrix is
-  ill-conditioned for the dtype (``cond > cond_limit(dtype)``: 1e4 in
-  float64, 84 in float32), it falls back to ``mn`` batched directional
-  solves that share one set of powers (``O(m n^4)``).
+* every Stein equation (Eqs 8 and 18, and the directional derivatives of P and Sigma) is solved by doubling
+  with powers of the closed loop that are computed once per gain (:class:`lqrlib.linalg.SteinSolver`);
+* the transition term Lambda (Eqs 21-23) is contracted in the eigenbasis of the closed loop, where ``T^{-1}``
+  is the elementwise kernel ``1 / (1 - gamma lambda_p lambda_q)``; that gives the whole ``mn x mn`` matrix in
+  ``O(m^2 n^3)``. If the eigenvector matrix is ill-conditioned for the dtype (``cond > cond_limit(dtype)``:
+  1e4 in float64, 84 in float32), it falls back to ``mn`` batched directional solves that share one set of
+  powers (``O(m n^4)``).
 
-Accuracy: the contract is stated in :class:`lqrlib.IllConditionedWarning`
-(estimates: :class:`lqrlib.linalg.SteinSolver` for P and Sigma,
-:mod:`lqrlib.conditioning` for E, the gradient and the Hessian); the eigenbasis contraction adds at
-most ``EIG_ERROR_FACTOR * cond * eps`` (4.4e-11 in float64, 2e-4 in float32).
+Accuracy: the contract is stated in :class:`lqrlib.IllConditionedWarning` (estimates:
+:class:`lqrlib.linalg.SteinSolver` for P and Sigma, :mod:`lqrlib.conditioning` for E, the gradient and the
+Hessian); the eigenbasis contraction adds at most ``EIG_ERROR_FACTOR * cond * eps`` (4.4e-11 in float64, 2e-4
+in float32).
 
-Notation: ``Acl = A - B K``; ``E = R K - gamma B' P Acl`` is the m x n
-residual of Eq 16 (the paper writes S); ``G = R + gamma B' P B``.
+Notation: ``Acl = A - B K``; ``E = R K - gamma B' P Acl`` is the m x n residual of Eq 16 (the paper writes S);
+``G = R + gamma B' P B``.
 """
 
 from __future__ import annotations
@@ -29,16 +26,13 @@ import torch
 from .errors import LQRInputError
 from .linalg import kron, unvec, vec, warn_rtol
 
-#: Largest eigenvector condition number for which the eigenbasis contraction
-#: of Lambda is trusted in float64; its rounding error grows like cond(U) * eps
-#: (U the eigenvector matrix), times a modest factor (about 20 measured).
+#: Largest eigenvector condition number for which the eigenbasis contraction of Lambda is trusted in float64;
+#: its rounding error grows like cond(U) * eps (U the eigenvector matrix), times about 20 (measured).
 COND_MAX = 1e4
 
-#: Largest ``cond(U) * eps`` for which the eigenbasis contraction is used
-#: in any dtype: with it the contraction's own error stays near
-#: ``20 * EIG_RTOL = 2e-4``, well inside float32's 1e-2 bound.
+#: Largest ``cond(U) * eps`` for which the eigenbasis contraction is used in any dtype: with it the
+#: contraction's own error stays near ``20 * EIG_RTOL = 2e-4``, well inside float32's 1e-2 bound.
 EIG_RTOL = 1e-5
-
 
 #: Measured factor of the eigenbasis contraction's relative error, ``EIG_ERROR_FACTOR * cond(U) * eps``
 #: (book/accuracy.ipynb); with :data:`EIG_RTOL` it stays below ``2e-4`` in any dtype.
@@ -48,9 +42,8 @@ EIG_ERROR_FACTOR = 20.0
 def cond_limit(dtype, cond_max=COND_MAX):
     """Eigenvector condition up to which Lambda is contracted in the eigenbasis, for ``dtype``.
 
-    ``min(cond_max, EIG_RTOL / eps)``: 1e4 in float64 (unchanged), 84 in float32.
-    Beyond it :func:`transition_term` uses the directional solves, whose error
-    does not grow with ``cond(U)``.
+    ``min(cond_max, EIG_RTOL / eps)``: 1e4 in float64, 84 in float32. Beyond it :func:`transition_term` uses
+    the directional solves, whose error does not grow with ``cond(U)``.
     """
     return min(cond_max, EIG_RTOL / torch.finfo(dtype).eps)
 
@@ -62,13 +55,11 @@ def _sym(X):
 def _eigenbasis(Acl, gamma, stein, cond_max=COND_MAX):
     """The eigen-decomposition of ``Acl`` when the contraction of Lambda in it is trusted, else None.
 
-    Two tests. ``cond(U) <= cond_limit(dtype, cond_max)``; and the contraction's
-    error, ``EIG_ERROR_FACTOR cond(U) max|Omega| eps`` relative to the Hessian's
-    scale (measured: at most about 8 cond(U) max|Omega| eps on nearly defective
-    slow pairs), is negligible (below ``1e-3`` of the contract's bound) or no
-    larger than the Stein solves' own (:meth:`lqrlib.linalg.SteinSolver.error_estimate`),
-    which the directional path shares. Otherwise the directional path is
-    taken, which is ``hvp`` itself, so ``H @ v`` and ``hvp(v)`` agree.
+    Two tests. ``cond(U) <= cond_limit(dtype, cond_max)``; and the contraction's error, ``EIG_ERROR_FACTOR
+    cond(U) max|Omega| eps`` relative to the Hessian's scale (measured: at most about 8 cond(U) max|Omega| eps on
+    nearly defective slow pairs), is negligible (below ``1e-3`` of the contract's bound) or no larger than the
+    Stein solves' own (:meth:`lqrlib.linalg.SteinSolver.error_estimate`), which the directional path shares.
+    Otherwise the directional path is taken, which is ``hvp`` itself, so ``H @ v`` and ``hvp(v)`` agree.
     """
     lam, U = torch.linalg.eig(Acl)
     omega = 1 / (1 - gamma * lam[:, None] * lam[None, :])

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 import scipy.linalg
 
-from .._validation import as_float64_matrix, check_gamma, check_positive_float, check_positive_int
+from .._validation import check_gamma, check_positive_float, check_positive_int
 from ..errors import LQRInputError
 from ..lqr import LQR
 
@@ -25,22 +25,11 @@ def _per_story(name, value, n_stories):
 
 
 def _zoh(A_c, B_c, ts):
-    """Zero-order hold of ``x' = A_c x + B_c u`` at ``ts``: ``(A_d, B_d)`` as float64 numpy arrays.
-
-    ``A_d = e^{A_c ts}`` and ``B_d = int_0^ts e^{A_c s} ds B_c``, both read off
-    ``expm([[A_c, B_c], [0, 0]] ts) = [[A_d, B_d], [0, I]]`` (no inverse of a
-    possibly singular ``A_c``).
-    """
-    ts = check_positive_float(ts, "ts")
-    A = as_float64_matrix(A_c, "A_c")
-    if A.shape[0] != A.shape[1]:
-        raise LQRInputError(f"A_c must be square, got shape {A.shape}")
-    n = A.shape[0]
-    B = as_float64_matrix(B_c, "B_c")
-    if B.shape[0] != n:
-        raise LQRInputError(f"B_c must have n={n} rows to match A_c, got shape {B.shape}")
-    augmented = np.zeros((n + B.shape[1], n + B.shape[1]))
-    augmented[:n, :n], augmented[:n, n:] = A, B
+    """Zero-order hold of ``x' = A_c x + B_c u`` at ``ts``: ``(A_d, B_d)``, read off
+    ``expm([[A_c, B_c], [0, 0]] ts) = [[A_d, B_d], [0, I]]`` (no inverse of a possibly singular ``A_c``)."""
+    n, k = B_c.shape
+    augmented = np.zeros((n + k, n + k))
+    augmented[:n, :n], augmented[:n, n:] = A_c, B_c
     phi = scipy.linalg.expm(augmented * ts)
     return phi[:n, :n], phi[:n, n:]
 
@@ -58,12 +47,10 @@ def _shear_model(n_stories=24, floor_mass=3.5e5, story_stiffness=None, base_stif
                  damping_ratio=0.02, actuator_floors=None):
     """Continuous shear building in drift coordinates, ``x' = A_c x + B_c u + Bg_c a_g``.
 
-    ``M q'' + C q' + S q = b u - M 1 a_g`` in floor coordinates (Chopra
-    2012), ``C`` Rayleigh damping. Drifts ``d = Phi q``
-    (``Phi`` lower bidiagonal, 1 and -1; ``Phi 1 = e_1``), so ``A_c = [[0, I],
-    [-Phi M^-1 S Phi^-1, -Phi M^-1 C Phi^-1]]``, ``B_c = [0; Phi M^-1 b]``,
-    ``Bg_c = [0; -e_1]``; state in cm and cm/s, force in 100 kN, ``a_g`` in
-    m/s^2. One force column per floor of ``actuator_floors`` (default: the roof).
+    ``M q'' + C q' + S q = b u - M 1 a_g`` in floor coordinates (Chopra 2012), ``C`` Rayleigh damping. Drifts
+    ``d = Phi q`` (``Phi`` lower bidiagonal, 1 and -1; ``Phi 1 = e_1``), so ``A_c = [[0, I], [-Phi M^-1 S Phi^-1,
+    -Phi M^-1 C Phi^-1]]``, ``B_c = [0; Phi M^-1 b]``, ``Bg_c = [0; -e_1]``; state in cm and cm/s, force in
+    100 kN, ``a_g`` in m/s^2. One force column per floor of ``actuator_floors`` (default: the roof).
     Returns a namespace with ``A_c, B_c, Bg_c, masses, stiffnesses, damping, omega``.
     """
     n = check_positive_int(n_stories, "n_stories")
@@ -120,19 +107,15 @@ def shear_building(n_stories=24, ts=0.01, gamma=0.99, q_drift=1.0, q_velocity=1.
                    top_stiffness_ratio=0.5, damping_ratio=0.02, actuator_floor=None):
     """Seismic shear building with one actuator, a discrete discounted LQR (our stand-in for Section 4.3's model).
 
-    Lumped floors joined by shear stories (Chopra, *Dynamics of Structures*,
-    4th ed., 2012, Sections 9.2, 9.4; Rayleigh damping, 11.4); state: drifts
-    (cm) and drift rates (cm/s); input: a force (100 kN) on ``actuator_floor``
-    (an idealized active mass driver, at the roof by default). Zero-order hold
-    at ``ts`` (the paper's 0.01 s) of the input and of the ground acceleration,
-    white with variance ``ground_accel_var``: ``Sigma_w = ground_accel_var
-    Bg_d Bg_d' + noise_floor I``; ``Q = blockdiag(q_drift I, q_velocity I)``,
-    ``R = r``, ``Sigma0 = sigma0 I``. The paper gives none of these; our
-    choices: 350 t floors, stiffness tapering from 650 MN/m to half at the top
-    (first period about 2.5 s, as ASCE 7's ``C_t h^x`` for 86 m frames and
-    Chopra's ``N / 10`` s), 2 % damping (Chopra, Table 11.2.1), ``gamma = 0.99``
-    (a 1 s horizon). ``K*`` raises the first-mode damping to about 5 %, most
-    of the paper's starts ``K* + 0.5 N(0, 1)`` stabilize, and so does ``K = 0``.
+    Lumped floors joined by shear stories (Chopra, *Dynamics of Structures*, 4th ed., 2012, Sections 9.2, 9.4;
+    Rayleigh damping, 11.4); state: drifts (cm) and drift rates (cm/s); input: a force (100 kN) on
+    ``actuator_floor`` (an idealized active mass driver, at the roof by default). Zero-order hold at ``ts`` (the
+    paper's 0.01 s) of the input and of the ground acceleration, white with variance ``ground_accel_var``:
+    ``Sigma_w = ground_accel_var Bg_d Bg_d' + noise_floor I``; ``Q = blockdiag(q_drift I, q_velocity I)``,
+    ``R = r``, ``Sigma0 = sigma0 I``. The paper gives none of these; our choices: 350 t floors, stiffness tapering
+    from 650 MN/m to half at the top (first period about 2.5 s, as ASCE 7's ``C_t h^x`` for 86 m frames and
+    Chopra's ``N / 10`` s), 2 % damping (Chopra, Table 11.2.1), ``gamma = 0.99`` (a 1 s horizon). ``K*`` raises
+    the first-mode damping to about 5 %, most of the paper's starts ``K* + 0.5 N(0, 1)`` stabilize, and so does 0.
 
     Parameters
     ----------
@@ -143,20 +126,16 @@ def shear_building(n_stories=24, ts=0.01, gamma=0.99, q_drift=1.0, q_velocity=1.
     q_drift, q_velocity, r : float
         Weights of squared drifts (cm^2), drift rates ((cm/s)^2) and force ((100 kN)^2), positive.
     ground_accel_var, noise_floor, sigma0 : float
-        Ground-acceleration variance ((m/s^2)^2), the multiple of I added to
-        ``Sigma_w``, the initial-state variance (multiple of I); non-negative.
+        Ground-acceleration variance ((m/s^2)^2), the multiple of I added to ``Sigma_w``, the initial-state
+        variance (multiple of I); non-negative.
     floor_mass, story_stiffness : float or sequence of float
-        Floor masses (kg) and story stiffnesses (N/m), one value or ``N``,
-        ground floor first; stiffness default: the taper from ``base_stiffness``.
+        Floor masses (kg) and story stiffnesses (N/m), one value or ``N``, ground floor first; stiffness
+        default: the taper from ``base_stiffness``.
     base_stiffness, top_stiffness_ratio, damping_ratio : float
-        First-story stiffness of the taper (N/m), its top-to-base ratio in
-        (0, 1], the damping ratio of modes 1 and 2 in (0, 1).
+        First-story stiffness of the taper (N/m), its top-to-base ratio in (0, 1], the damping ratio of modes
+        1 and 2 in (0, 1).
     actuator_floor : int, optional
         Floor (1..N) of the force; the roof by default.
-
-    Returns
-    -------
-    LQR
 
     Examples
     --------
@@ -174,10 +153,11 @@ def shear_building(n_stories=24, ts=0.01, gamma=0.99, q_drift=1.0, q_velocity=1.
 def story_actuator_building(n_stories=6, r=1.0, ts=0.01, gamma=0.99, q_drift=1.0, q_velocity=1.0,
                             ground_accel_var=1.0, noise_floor=1e-4, sigma0=1.0, floor_mass=3.5e5,
                             story_stiffness=None, base_stiffness=6.5e8, top_stiffness_ratio=0.5, damping_ratio=0.02):
-    """The shear building of :func:`shear_building` with one actuator on every floor (``m = N``).
+    """The shear building of :func:`shear_building` with one actuator on every floor (``m = N``), an LQR.
 
-    Input ``u_i`` is a force (100 kN) on floor ``i``, ground floor first;
-    ``R = r I_N``; everything else is :func:`shear_building`'s.
+    Input ``u_i`` is a force (100 kN) on floor ``i``, ground floor first; ``R = r I_N``; the other parameters
+    are :func:`shear_building`'s. Well-posed up to ``N = 100`` at least (``n = 200``; the open loop is stable, so
+    ``K = 0`` stabilizes; book/structured_at_scale.ipynb).
 
     Parameters
     ----------
@@ -185,14 +165,9 @@ def story_actuator_building(n_stories=6, r=1.0, ts=0.01, gamma=0.99, q_drift=1.0
         Number of stories ``N`` (``2N`` states, ``N`` inputs).
     r : float
         Weight of each squared force, positive.
-    ts, gamma, q_drift, q_velocity, ground_accel_var, noise_floor, sigma0 : float
+    ts, gamma, q_drift, q_velocity, ground_accel_var, noise_floor, sigma0, floor_mass, story_stiffness,
+    base_stiffness, top_stiffness_ratio, damping_ratio : float
         As in :func:`shear_building`.
-    floor_mass, story_stiffness, base_stiffness, top_stiffness_ratio, damping_ratio : float
-        As in :func:`shear_building`.
-
-    Returns
-    -------
-    LQR
 
     Examples
     --------
@@ -212,10 +187,8 @@ def neighbour_pattern(n_stories, reach=1):
 
     Parameters
     ----------
-    n_stories : int
-        Number of stories ``N``, positive.
-    reach : int
-        How many stories above and below each actuator sees, non-negative.
+    n_stories, reach : int
+        Number of stories ``N``, positive; how many stories above and below each actuator sees, non-negative.
 
     Returns
     -------

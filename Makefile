@@ -6,6 +6,9 @@
 #   make book    execute every notebook and build the HTML (fails on any
 #                warning and on any cell error)
 #   make check-html   load every built page in headless Chromium (after make book)
+#   make pdf     the whole book as one PDF, _build/pdf/book.pdf (after make book;
+#                no notebook runs again); make check-pdf checks it
+#   make check-lab    every chapter in JupyterLab, Run All, in headless Chromium
 #   make robust  the robustness test at full size (CI runs a documented subset)
 #   make fuzz    the library tests and every notebook under the rounding fuzz,
 #                three seeds (lqrlib/fuzz.py; CI runs the notebooks under one)
@@ -45,7 +48,7 @@ export PIP_DISABLE_PIP_VERSION_CHECK := 1
 # kernels' inline backend and silently drop every figure from the book.
 unexport MPLBACKEND
 
-.PHONY: all venv lint test test-lib test-notebooks book check-html robust fuzz lab clean distclean
+.PHONY: all venv lint test test-lib test-notebooks book check-html pdf check-pdf check-lab robust fuzz lab clean distclean
 
 all: test book
 
@@ -65,7 +68,8 @@ test: test-lib test-notebooks
 # tests/test_html.py needs the built book: `make check-html` runs it.
 # tests/conftest.py pins torch to one thread per worker.
 test-lib: venv
-	$(ONE_THREAD) $(PY) -m pytest -n 2 tests/ --ignore=tests/test_html.py
+	$(ONE_THREAD) $(PY) -m pytest -n 2 tests/ --ignore=tests/test_html.py --ignore=tests/test_pdf.py \
+	  --ignore=tests/test_lab.py
 
 # Every page of _build/html in headless Chromium (skips, saying why, without one).
 check-html: book
@@ -105,6 +109,30 @@ $(BOOK_HTML): $(STAMP) $(BOOK_SOURCES)
 	@set -o pipefail; $(ONE_THREAD) $(PY) book/_ext/parallel_build.py $(BOOK_JOBS) build . $(JB_FLAGS) 2>&1 | tee _build/book.log \
 	  || { $(PY) book/_ext/report_failures.py _build/book.log; rm -f $@; exit 1; }
 	@touch $@
+
+# The whole book as one PDF. The singlehtml builder reads the doctrees that
+# `make book` left in _build/.doctrees (same config, no --all: no notebook is
+# read or executed again), book/_ext/print_pdf.py prints the page in headless
+# Chromium (MathJax typeset, SVG figures stay vector, print rules of book.css).
+BOOK_PDF := _build/pdf/book.pdf
+
+pdf: $(BOOK_PDF)
+	@echo "The book as a PDF: $(CURDIR)/$(BOOK_PDF)"
+
+$(BOOK_PDF): $(BOOK_HTML)
+	@set -o pipefail; $(ONE_THREAD) $(PY) book/_ext/parallel_build.py 1 build . --builder singlehtml -W --keep-going \
+	  2>&1 | tee _build/pdf.log
+	@grep -q "0 added, 0 changed, 0 removed" _build/pdf.log || echo "note: the singlehtml build re-read documents"
+	$(PY) book/_ext/print_pdf.py _build/singlehtml/book/index.html $@
+
+# The PDF's checks: page count, every chapter title, no raw TeX, every page renders.
+check-pdf: pdf
+	$(PY) -m pytest -p no:cacheprovider -rs tests/test_pdf.py
+
+# Every chapter opened in JupyterLab (jupyterlab-myst), Run All, read in headless
+# Chromium: no error, no raw MyST or glue, no visible plumbing, no open solution.
+check-lab: venv
+	$(ONE_THREAD) $(PY) -m pytest -p no:cacheprovider -rs -n 2 tests/test_lab.py
 
 # Extra flags for `make lab`, e.g. make lab LAB_FLAGS=--no-browser
 LAB_FLAGS ?=

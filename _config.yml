@@ -95,6 +95,9 @@ sphinx:
     offline_html: book/_ext/
     # book/_ext/parallel_safe.py: lets `make book` read (and so execute) two notebooks at once
     parallel_safe: book/_ext/
+    # book/_ext/single_page.py: the singlehtml builder of `make pdf` renders
+    # MyST-NB's hide-input cells as the HTML pages do
+    single_page: book/_ext/
   config:
     html_theme_options:
       # pydata-sphinx-theme 0.17 adds a search button to a top header that

@@ -16,11 +16,14 @@ Figures
 (``svg.fonttype = "none"``): crisp at any zoom and on HiDPI screens, and
 ``tests/test_html.py`` can read each text element's size. Sizes are chosen so
 that the figure is shown at its natural size (never shrunk) in the 672-px text
-column at 1280 px, and shrunk by at most ~0.75 on a 390-px phone:
+column at 1280 px, and shrunk to ~0.76 of it on a 390-px phone:
 
-* figure text is 9.5-11 pt, i.e. 12.7-14.7 px at 1280 px; the test requires
-  every text element of every figure to be at least 9 px on screen at 1280 and
-  at 390 px;
+* figure text is 11.5-12 pt, i.e. 15.3-16 px at 1280 px, and mathtext's sub-
+  and superscripts 0.7 of that; the test requires every text element of every
+  figure to be at least 9 px on screen at 1280 and at 390 px, and on the 390-px
+  phone every sub- and superscript too at least 8 px (the 4.8-in figure is
+  shown 358 px wide there: book.css gives figures the whole column). A size
+  set by hand (``fontsize=8``) must keep to these;
 * one panel: ``FIGSIZE["one"]`` = 4.8 x 3.0 in (461 x 288 px);
 * two panels: stack them (``FIGSIZE["stacked"]``, 4.8 x 5.4 in) rather than
   putting them side by side; ``FIGSIZE["side"]`` (4.8 x 2.6 in, two narrow
@@ -35,6 +38,18 @@ The book writes numbers in prose, tables and outputs as plain text with
 reprs and never with 17 digits. In prose, glue the float and format it in the
 role (``{glue:text}`name:.3g```); these helpers are for strings built in code
 (table cells, printed summaries, glued strings).
+
+Numbers in the prose, in the book and in JupyterLab
+---------------------------------------------------
+``glue(name, value)`` is ``myst_nb.glue`` (the book's ``{glue:text}`` role
+reads it) and also keeps the value in ``glued``, so that a chapter's prose can
+say ``{eval}`glued["name:.3g"]``` instead: MyST-NB's inline execution
+(``execute_notebooks: inline``) and jupyterlab-myst both evaluate that
+expression in the notebook's kernel, so the number shows on the page and in
+the notebook a reader runs (JupyterLab has no glue). ``glued["name:spec"]``
+formats as ``{glue:text}`name:spec``` does (the last character of ``spec``
+picks int, float or str, as in MyST-NB) and returns text whose repr has no
+quotes. ``book/_ext/glue_to_eval.py`` converts a chapter.
 """
 
 from __future__ import annotations
@@ -48,6 +63,8 @@ __all__ = [
     "LABELS",
     "RC",
     "agreement",
+    "glue",
+    "glued",
     "label",
     "sci",
     "sig",
@@ -93,12 +110,15 @@ RC = {
     "font.family": "sans-serif",
     "font.sans-serif": ["DejaVu Sans", "Helvetica", "Arial", "sans-serif"],
     "mathtext.fontset": "dejavusans",  # math labels use the same font
-    "font.size": 10.5,
-    "axes.titlesize": 11,
-    "axes.labelsize": 10.5,
-    "xtick.labelsize": 9.5,
-    "ytick.labelsize": 9.5,
-    "legend.fontsize": 9.5,
+    # 11.5 pt everywhere: mathtext draws sub- and superscripts (tick exponents,
+    # label subscripts) at 0.7 of it, 8.05 pt, which a 390-px phone shows at
+    # >= 8 px (the 4.8-in figure fills the 358-px column); 15 px at 1280 px.
+    "font.size": 11.5,
+    "axes.titlesize": 12,
+    "axes.labelsize": 11.5,
+    "xtick.labelsize": 11.5,
+    "ytick.labelsize": 11.5,
+    "legend.fontsize": 11.5,
     "legend.frameon": False,
     "axes.prop_cycle": None,        # set in use() (needs cycler)
     "axes.spines.top": False,
@@ -286,3 +306,61 @@ def agreement(err, floor=1e-15, digits=2):
     if err < floor:
         return f"agree to rounding (< {sci(floor, 1)})"
     return f"agree to {sci(err, digits)}"
+
+
+class Text(str):
+    """A ``str`` shown without quotes (its repr is itself): what ``{eval}`` puts in the prose."""
+
+    def __repr__(self):
+        return str(self)
+
+    def _repr_pretty_(self, p, cycle):
+        p.text(str(self))
+
+
+def format_glued(value, spec=""):
+    """``value`` formatted as MyST-NB's ``{glue:text}`name:spec``` formats it.
+
+    ``spec`` is a format spec; its last character converts the value first
+    (``d``, ``x``... to int, ``e``, ``f``, ``g``, ``%``... to float, ``s`` to str),
+    and an empty spec gives ``str(value)``.
+    """
+    if spec == "":
+        return str(value)
+    kind = spec[-1]
+    if kind == "s":
+        value = str(value)
+    elif kind in "bcdoxX":
+        value = int(value)
+    elif kind in "eEfFgGn%":
+        value = float(value)
+    return format(value, spec)
+
+
+class Glued(dict):
+    """The values ``glue`` kept, by name; ``glued["name:.3g"]`` is the formatted ``Text``."""
+
+    def __getitem__(self, key):
+        name, _, spec = str(key).partition(":")
+        if not dict.__contains__(self, name):
+            raise KeyError(f"nothing glued as {name!r} yet (glue it in a cell above the text)")
+        return Text(format_glued(dict.__getitem__(self, name), spec))
+
+
+#: Every value glued in this kernel, for ``{eval}`glued["name:spec"]```.
+glued = Glued()
+
+
+def glue(name, value, display=False):
+    """``myst_nb.glue(name, value, display)``, and keep ``value`` in ``glued``.
+
+    Values must be Python ``float``/``int``/``str`` (not numpy scalars), as
+    the book's convention says; outside a kernel (no MyST-NB) only ``glued``
+    is set.
+    """
+    dict.__setitem__(glued, str(name), value)
+    try:
+        from myst_nb import glue as myst_glue
+    except ImportError:
+        return None
+    return myst_glue(name, value, display=display)

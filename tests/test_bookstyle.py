@@ -57,3 +57,19 @@ def test_labels_are_display_names():
         assert bookstyle.label(rule) == name and "_" not in name
     with pytest.raises(ValueError, match="newton_xyz"):
         bookstyle.label("newton_xyz")
+
+
+@given(st.one_of(finite, st.integers(-10**6, 10**6), st.text(alphabet="abc xyz<>.-", max_size=12)),
+       st.sampled_from(["", ".1e", ".3g", ".2f", ".0f", ".4g", ".0e", "s"]))
+def test_glued_formats_as_glue_text_does(value, spec):
+    # {eval}`glued["name:spec"]` (JupyterLab and MyST-NB inline) must read as {glue:text}`name:spec`
+    from myst_nb.core.variables import format_plain_text
+
+    if isinstance(value, str) and spec not in ("", "s"):
+        return  # glue:text cannot format text as a number either
+    bookstyle.glue("x", value)
+    got = bookstyle.glued["x:" + spec] if spec else bookstyle.glued["x"]
+    assert got == format_plain_text(repr(value), spec)
+    assert repr(got) == str(got)  # shown without quotes
+    with pytest.raises(KeyError, match="nothing glued"):
+        bookstyle.glued["never_glued:.2f"]

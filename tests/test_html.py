@@ -17,14 +17,20 @@ Run after ``make book`` (``make check-html`` does both). Every page of
 ``test_browser[1280-page]`` and ``test_browser[390-page]``  (headless Chromium)
     MathJax typeset everything, no error node, no raw delimiter left; no
     display equation wider than its box at 1280 px, and at 390 px a wide one
-    must scroll (overflow-x auto) with the book's cue (book.css); equation
-    numbers never overlap their equation; no code or output block wider than
-    its box at 1280 px, and at 390 px it scrolls with the cue; solution
+    must scroll (overflow-x auto) with the book's cue (book.css) and a
+    scrollbar that does not hide (book.js marks the box ``lqr-scrolls``,
+    book.css draws its track and thumb); at 390 px no inline formula wider
+    than the text column (it can neither scroll nor wrap: each offender is
+    listed with its TeX); equation numbers never overlap their equation; no
+    code or output block wider than its box at 1280 px, and at 390 px it
+    scrolls with the cue and the scrollbar; solution
     outputs are hidden until the dropdown is opened; figure text at least
-    9 px on screen (SVG: every ``<text>`` element, text kept as text; PNG:
+    9 px on screen, and at 390 px every piece of it, sub- and superscripts
+    included, at least 8 px (SVG: every ``<text>`` and ``<tspan>``, text kept as text; PNG:
     must be at least 2x its displayed width, and 10-pt text at its dpi must
     come out >= 9 px); images load and have alt text; no console error or
-    script error; no request leaves ``file://``; no sideways page scroll; no
+    script error; no request leaves ``file://``; no sideways page scroll (at
+    390 px: the page no wider than the device, which a phone would zoom out); no
     table wider than its column at 1280 px; the dark-mode switch is hidden
     and the page is light.
 
@@ -67,6 +73,9 @@ WIDTHS = (1280, 390)
 HEIGHT = 900
 PAGE_TIMEOUT = 60.0
 MIN_FIGURE_TEXT_PX = 9.0
+# On a phone (390 px) every piece of figure text, sub- and superscripts (tick
+# exponents, label subscripts) included, must be at least this large.
+MIN_PHONE_TEXT_PX = 8.0
 PNG_ASSUMED_PT = 10.0     # matplotlib's default text size, for PNGs we cannot read
 MAX_VISIBLE_CELL_LINES = 20
 IN_CI = os.environ.get("CI", "").lower() == "true"
@@ -430,6 +439,8 @@ _INSPECT = r"""
   main.querySelectorAll('.dropdown.toggle-hidden, .admonition.toggle-hidden')
     .forEach(e => e.classList.remove('toggle-hidden'));
   await new Promise(r => setTimeout(r, 100));
+  // the book's scroll cues (book.js) measure the boxes again, as on a reader's toggle or resize
+  if (window.lqrScrollCues) window.lqrScrollCues();
   const imgs = [...document.images];
   await Promise.all(imgs.map(i => i.complete ? null : new Promise(r => { i.onload = i.onerror = r; })));
 
@@ -444,7 +455,11 @@ _INSPECT = r"""
   // 3. display math
   const cueOf = e => { const s = getComputedStyle(e);
     return {scrolls: ['auto', 'scroll'].includes(s.overflowX), cue: s.backgroundImage !== 'none' &&
-            s.backgroundAttachment.includes('local')}; };
+            s.backgroundAttachment.includes('local'),
+            // the scrollbar that does not hide (book.js marks the box, book.css draws track and thumb)
+            bar: e.classList.contains('lqr-scrolls') && s.backgroundImage.split('linear-gradient').length > 4}; };
+  const texOf = c => { try { const items = MathJax.startup.document.getMathItemsWithin(c);
+    return items.length ? items[0].math : ''; } catch (e) { return ''; } };
   const math = [];
   main.querySelectorAll('div.math mjx-container, mjx-container[display="true"]').forEach(c => {
     if (!visible(c)) return;
@@ -457,8 +472,28 @@ _INSPECT = r"""
     if (eqno) { const n = eqno.getBoundingClientRect();
       overlap = n.left < Math.min(box.right, content.right) - 1 && n.right > Math.max(box.left, content.left) + 1; }
     math.push({text: (c.querySelector('mjx-assistive-mml') || c).textContent.replace(/\s+/g, ' ').slice(0, 70),
+               tex: texOf(c).trim().replace(/\s+/g, ' ').slice(0, 100),
                over: c.scrollWidth - c.clientWidth, width: c.clientWidth, need: c.scrollWidth,
                outOfParent: box.right - parent.right, overlap, ...cueOf(c)});
+  });
+
+  // 3b. inline math wider than the text column (it cannot scroll: it is cut or widens the page)
+  const column = (main.querySelector('article.bd-article, article') || main).getBoundingClientRect();
+  const inline = [];
+  main.querySelectorAll('mjx-container:not([display="true"])').forEach(c => {
+    if (!visible(c) || c.closest('div.math, .cell_output, pre, table')) return;
+    const box = c.getBoundingClientRect();
+    const block = c.closest('p, li, dd, dt, td, th, .admonition, figcaption, section') || main;
+    const room = Math.min(column.width, block.getBoundingClientRect().width);
+    if (!(box.width > room + 1 || box.right > column.right + 1)) return;
+    const adm = c.closest('.admonition');
+    const sec = c.closest('section');
+    const head = adm ? adm.querySelector('.admonition-title')
+                     : sec && sec.querySelector(':scope > h1, :scope > h2, :scope > h3');
+    inline.push({tex: texOf(c).trim().replace(/\s+/g, ' '), width: Math.round(box.width),
+                 room: Math.round(room), where: head ? short(head).replace(/#$/, '').slice(0, 60) : '',
+                 section: ((c.closest('section[id]:not(.solution-content):not(.exercise-content)')
+                            || sec || {}).id || '')});
   });
 
   // 4. code and output blocks
@@ -490,7 +525,7 @@ _INSPECT = r"""
     hasMath, typeset: document.querySelectorAll('mjx-container').length,
     mathErrors: document.querySelectorAll('mjx-merror, [data-mjx-error]').length,
     isSearchPage: location.pathname.endsWith('/search.html'),
-    raw, math, pres, wide, images, openSolutionOutputs, toggles, searchBoxes,
+    raw, math, inline, pres, wide, images, openSolutionOutputs, toggles, searchBoxes,
     theme: document.documentElement.dataset.theme || '',
     pageWidth: document.documentElement.scrollWidth, viewWidth: window.innerWidth,
   };
@@ -550,17 +585,19 @@ def _svg_min_text(path):
             return float(m.group(1)) * (4 / 3 if m.group(2) == "pt" else 1)
         return float(re.sub(r"[a-z]+$", "", el.get("font-size", "0")) or 0)
 
-    sizes = []
+    sizes, every = [], []
     for el in root.iter():
         if el.tag.rsplit("}", 1)[-1] != "text":
             continue
-        own = [size_of(el)] + [size_of(t) for t in el.iter() if t.tag.rsplit("}", 1)[-1] == "tspan"]
+        own = [size_of(el)] + [size_of(t) for t in el.iter() if t.tag.rsplit("}", 1)[-1] == "tspan"
+                               and (t.text or "").strip()]
         own = [x for x in own if x > 0]
         if own and "".join(el.itertext()).strip():
             sizes.append(max(own))
+            every.append(min(own))
     # svg.fonttype = "path" (matplotlib's default) stores glyphs as <path id="DejaVuSans-...">
     glyph_paths = not sizes and re.search(r'<path id="(DejaVu|STIX|Cm|cm)', raw) is not None
-    return (min(sizes) if sizes else None), width, len(sizes), glyph_paths
+    return (min(sizes) if sizes else None), width, len(sizes), glyph_paths, (min(every) if every else None)
 
 
 def _image_problems(images, width):
@@ -589,7 +626,7 @@ def _svg_problems(path, im, name, width):
     res = _svg_min_text(path)
     if res is None:
         return []
-    smallest, vbw, _ntext, glyph_paths = res
+    smallest, vbw, _ntext, glyph_paths, tiniest = res
     if glyph_paths:
         return [f"SVG figure {name} has its text as paths: set svg.fonttype = 'none' (bookstyle.use())"]
     if smallest and vbw:
@@ -598,6 +635,12 @@ def _svg_problems(path, im, name, width):
             return [f"figure text {px:.1f} px on screen at {width} px (< {MIN_FIGURE_TEXT_PX:g}): "
                     f"{name} ({smallest:g} units in a {vbw:g}-unit-wide SVG shown "
                     f"{im['shown']:.0f} px wide)"]
+        if width < 600 and tiniest:
+            px = tiniest * im["shown"] / vbw
+            if px < MIN_PHONE_TEXT_PX - 1e-6:
+                return [f"figure text (sub- or superscript) {px:.1f} px on screen at {width} px "
+                        f"(< {MIN_PHONE_TEXT_PX:g}): {name} ({tiniest:g} units in a {vbw:g}-unit-wide SVG "
+                        f"shown {im['shown']:.0f} px wide)"]
     return []
 
 
@@ -629,7 +672,7 @@ def _browser_problems(info, events, width):
     for s in info["openSolutionOutputs"]:
         bad.append(f"solution output visible without opening the dropdown: {s!r}")
     bad += _image_problems(info["images"], width)
-    bad += _layout_problems(info, wide_screen)
+    bad += _layout_problems(info, wide_screen, width)
     bad += _event_problems(events)
     return bad
 
@@ -655,7 +698,18 @@ def _math_problems(info, wide_screen):
             elif not (m["scrolls"] and m["cue"]):
                 bad.append(f"display equation clipped with no scroll cue ({m['need']} > {m['width']} px): "
                            f"{m['text']!r}")
+            elif not m["bar"]:
+                bad.append(f"display equation scrolls without a visible scrollbar (book.js/book.css) "
+                           f"({m['need']} > {m['width']} px): {m['text']!r}")
+    if not wide_screen:
+        bad += _inline_math_problems(info)
     return bad
+
+
+def _inline_math_problems(info):
+    """Inline formulas wider than the text column (at 390 px): they can neither scroll nor wrap."""
+    return [f"inline formula wider than the text column ({f['width']} > {f['room']} px; break it or "
+            f"display it): ${f['tex']}$ in #{f['section']} ({f['where']!r})" for f in info["inline"]]
 
 
 def _pre_problems(info, wide_screen):
@@ -667,14 +721,21 @@ def _pre_problems(info, wide_screen):
                 bad.append(f"{p['where']} line wider than its box ({p['need']} > {p['width']} px): {p['text']!r}")
             elif not (p["scrolls"] and p["cue"]):
                 bad.append(f"{p['where']} block cut off with no scroll cue: {p['text']!r}")
+            elif not p["bar"]:
+                bad.append(f"{p['where']} block scrolls without a visible scrollbar (book.js/book.css): "
+                           f"{p['text']!r}")
     return bad
 
 
-def _layout_problems(info, wide_screen):
+def _layout_problems(info, wide_screen, width=None):
     """Sideways scrolling, wide tables, extra search boxes, a dark mode."""
     bad = []
-    if info["pageWidth"] > info["viewWidth"] + 1:
-        bad.append(f"page scrolls sideways: {info['pageWidth']} px wide in a {info['viewWidth']} px window")
+    # a phone widens its layout viewport (innerWidth) to a page that is too wide, and zooms out:
+    # compare with the device's width, not innerWidth
+    view = min(info["viewWidth"], width or info["viewWidth"])
+    if info["pageWidth"] > view + 1:
+        bad.append(f"page scrolls sideways (or a phone zooms it out): {info['pageWidth']} px wide in a "
+                   f"{view} px window")
     if wide_screen:
         for t in info["wide"]:
             bad.append(f"table wider than its column ({t['table']} > {t['column']} px): {t['text']!r}")

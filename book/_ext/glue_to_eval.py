@@ -1,0 +1,198 @@
+"""Convert a chapter's glued numbers to ``{eval}``, which JupyterLab renders too.
+
+    python book/_ext/glue_to_eval.py [--check] [NOTEBOOK ...]   (default: book/*.ipynb)
+
+JupyterLab (with jupyterlab-myst) has no glue: opened with ``make lab``, a
+chapter shows ``gn_frozen_err:.1e`` where the page shows ``3.1e-15``. Both
+jupyterlab-myst and MyST-NB's inline execution render the ``{eval}`` role,
+which evaluates an expression in the notebook's kernel, so the conversion is
+mechanical:
+
+* in Markdown cells, ``{glue:text}`name:spec``` and ``{glue}`name``` become
+  ``{eval}`glued["name:spec"]```;
+* in code cells, ``from myst_nb import glue`` becomes
+  ``from bookstyle import glue, glued`` (``bookstyle.glue`` is
+  ``myst_nb.glue`` and also keeps the value in ``bookstyle.glued``, which
+  formats it as ``{glue:text}`` does; ``... import glue as _glue`` keeps its
+  alias).
+
+The book then builds with ``execute_notebooks: inline`` (MyST-NB evaluates
+each ``{eval}`` as it reaches it, after the cells above it ran) and
+``nb_eval_name_regex`` allowing ``glued["..."]`` (see ``CONFIG`` below).
+
+Because ``{eval}`` runs where the text stands, a number the prose uses before
+the cell that glues it (a forward reference, which glue allows) has no value
+yet: the script lists such uses and converts nothing in that notebook until
+they are fixed (move the glue up, or the sentence down; ``--move-hidden``
+does the moves that change neither the page nor the order of execution: a
+hidden ``remove-cell`` glue cell with only Markdown between it and the
+text). ``--check`` changes
+nothing and exits 1 if a notebook still has a glue role or a forward
+reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: What _config.yml needs once the chapters use {eval} (the lead adds it with the conversion).
+CONFIG = """\
+execute:
+  execute_notebooks: inline     # {eval} needs a live kernel while the page is read
+sphinx:
+  config:
+    nb_eval_name_regex: '^glued\\["[^"\\\\]+"\\]$'
+"""
+
+ROLE = re.compile(r"\{glue(?::text)?\}`([^`]+)`")
+IMPORT = re.compile(r"^from myst_nb import glue( as (\w+))?\s*$", re.MULTILINE)
+# glue("name", ...), glue('name', ...), glue(f"{x}_err", ...); also a local alias such as _glue(
+GLUE_CALL = re.compile(r"\b_?glue\(\s*(f?)([\"'])(.*?)\2")
+
+
+def _source(cell):
+    return "".join(cell.get("source", []))
+
+
+def _set_source(cell, text):
+    cell["source"] = text.splitlines(keepends=True)
+
+
+def _key_pattern(is_f, key):
+    """A regex for the names a glue call can produce (f-string fields match anything)."""
+    if not is_f:
+        return re.compile(re.escape(key) + r"\Z")
+    parts = re.split(r"\{[^{}]*\}", key)
+    return re.compile(".+".join(re.escape(p) for p in parts) + r"\Z")
+
+
+def glue_sites(nb):
+    """[(cell index, pattern)] of every glue call in the code cells, in order."""
+    sites = []
+    for i, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] != "code":
+            continue
+        for m in GLUE_CALL.finditer(_source(cell)):
+            sites.append((i, _key_pattern(m.group(1) == "f", m.group(3))))
+        # a wrapper such as hessian's glue(name, value) that also glues name + "_s"
+        for m in re.finditer(r"_?glue\(\s*name\s*\+\s*([\"'])(\w+)\1", _source(cell)):
+            sites.append((i, re.compile(r".+" + re.escape(m.group(2)) + r"\Z")))
+    return sites
+
+
+def forward_references(nb):
+    """[(markdown cell, name, first glue cell or None)] for uses before (or without) a glue."""
+    sites = glue_sites(nb)
+    code = [(j, _source(c)) for j, c in enumerate(nb["cells"]) if c["cell_type"] == "code"]
+    bad = []
+    for i, cell in enumerate(nb["cells"]):
+        if cell["cell_type"] != "markdown":
+            continue
+        for m in ROLE.finditer(_source(cell)):
+            name = m.group(1).partition(":")[0].strip()
+            first = next((j for j, pat in sites if pat.match(name)), None)
+            # glued in a loop over a dict: the name stands in the code as a string or a keyword
+            named = re.compile(rf"([\"']){re.escape(name)}\1|\b{re.escape(name)}\s*=(?!=)")
+            literal = next((j for j, src in code if named.search(src)), None)
+            if literal is not None and (first is None or literal < first):
+                first = literal
+            if first is None or first > i:
+                bad.append((i, name, first))
+    return bad
+
+
+def _tags(cell):
+    return set(cell.get("metadata", {}).get("tags", []))
+
+
+def move_hidden_glue_up(nb):
+    """Fix the forward references that a move cannot change: number of cells moved.
+
+    When the cell that glues a name the text uses is a hidden code cell
+    (``remove-cell``: no output on the page) and only Markdown cells stand
+    between the text and it, moving it up to just before the text changes
+    neither the page nor what runs before what.
+    """
+    moved = 0
+    while True:
+        for i, _name, j in forward_references(nb):
+            if j is None or j <= i:
+                continue
+            cells = nb["cells"]
+            between = cells[i + 1:j]
+            if "remove-cell" in _tags(cells[j]) and all(c["cell_type"] == "markdown" for c in between):
+                cells.insert(i, cells.pop(j))
+                moved += 1
+                break
+        else:
+            return moved
+
+
+def convert(nb):
+    """Convert ``nb`` in place; number of roles converted."""
+    n = 0
+    for cell in nb["cells"]:
+        text = _source(cell)
+        if cell["cell_type"] == "markdown":
+            new, k = ROLE.subn(lambda m: '{eval}`glued["' + m.group(1).strip() + '"]`', text)
+            n += k
+        elif cell["cell_type"] == "code":
+            new = IMPORT.sub(lambda m: f"from bookstyle import glue{m.group(1) or ''}, glued", text)
+        else:
+            continue
+        if new != text:
+            _set_source(cell, new)
+    return n
+
+
+def dumps(nb):
+    return json.dumps(nb, indent=1, ensure_ascii=False) + "\n"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--check", action="store_true",
+                    help="change nothing; exit 1 if a glue role or a forward reference is left")
+    ap.add_argument("--move-hidden", action="store_true",
+                    help="first move hidden (remove-cell) glue cells above the text that uses them, "
+                         "where only Markdown stands between")
+    ap.add_argument("notebooks", nargs="*", type=Path)
+    args = ap.parse_args(argv)
+    paths = args.notebooks or sorted((ROOT / "book").glob("*.ipynb"))
+    status = 0
+    for path in paths:
+        nb = json.loads(path.read_text(encoding="utf-8"))
+        moved = move_hidden_glue_up(nb) if args.move_hidden and not args.check else 0
+        if moved:
+            print(f"{path}: moved {moved} hidden glue cell(s) above the text that uses them")
+        fwd = forward_references(nb)
+        for i, name, first in fwd:
+            where = f"glued in cell {first}" if first is not None else "glued nowhere in this notebook"
+            print(f"{path}: cell {i} uses {name!r} before it is glued ({where})", file=sys.stderr)
+        left = sum(len(ROLE.findall(_source(c))) for c in nb["cells"] if c["cell_type"] == "markdown")
+        if args.check:
+            if left or fwd:
+                print(f"{path}: {left} glue role(s) left, {len(fwd)} forward reference(s)", file=sys.stderr)
+                status = 1
+            continue
+        if fwd:
+            print(f"{path}: not converted ({len(fwd)} forward reference(s) to fix first)", file=sys.stderr)
+            status = 1
+            continue
+        n = convert(nb)
+        if n or moved:
+            path.write_text(dumps(nb), encoding="utf-8")
+        print(f"{path}: {n} glue role(s) -> {{eval}}")
+    if not args.check and status == 0:
+        print("\nThe book's _config.yml then needs:\n" + CONFIG)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

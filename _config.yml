@@ -98,6 +98,9 @@ sphinx:
     # book/_ext/single_page.py: the singlehtml builder of `make pdf` renders
     # MyST-NB's hide-input cells as the HTML pages do
     single_page: book/_ext/
+    # book/_ext/inline_order.py: with execute_notebooks: inline, a Markdown
+    # cell's {eval} roles run after every code cell above it (hidden ones too)
+    inline_order: book/_ext/
   config:
     html_theme_options:
       # pydata-sphinx-theme 0.17 adds a search button to a top header that
@@ -115,6 +118,9 @@ sphinx:
     math_numfig: true
     math_eqref_format: "({number})"
     nb_merge_streams: true
+    # {eval}`glued["name:spec"]` (book/_ext/glue_to_eval.py; bookstyle.glued): the only
+    # expression the prose may evaluate in the kernel
+    nb_eval_name_regex: '^glued\["[^"\\]+"\]$'
     bibtex_default_style: plain
     # numpydoc-style docstrings, read by napoleon
     napoleon_google_docstring: false

@@ -485,12 +485,15 @@ _INSPECT = r"""
     const box = c.getBoundingClientRect();
     const block = c.closest('p, li, dd, dt, td, th, .admonition, figcaption, section') || main;
     const room = Math.min(column.width, block.getBoundingClientRect().width);
-    if (!(box.width > room + 1 || box.right > column.right + 1)) return;
+    const fits = box.width <= room + 1 && box.right <= column.right + 1;
+    // book.js makes a formula wider than its line a box that scrolls (with the cue and the bar)
+    const over = c.scrollWidth - c.clientWidth;
+    if (fits && over <= 1) return;
     const adm = c.closest('.admonition');
     const sec = c.closest('section');
     const head = adm ? adm.querySelector('.admonition-title')
                      : sec && sec.querySelector(':scope > h1, :scope > h2, :scope > h3');
-    inline.push({tex: texOf(c).trim().replace(/\s+/g, ' '), width: Math.round(box.width),
+    inline.push({fits, over, ...cueOf(c), tex: texOf(c).trim().replace(/\s+/g, ' '), width: Math.round(box.width),
                  room: Math.round(room), where: head ? short(head).replace(/#$/, '').slice(0, 60) : '',
                  section: ((c.closest('section[id]:not(.solution-content):not(.exercise-content)')
                             || sec || {}).id || '')});
@@ -707,9 +710,18 @@ def _math_problems(info, wide_screen):
 
 
 def _inline_math_problems(info):
-    """Inline formulas wider than the text column (at 390 px): they can neither scroll nor wrap."""
-    return [f"inline formula wider than the text column ({f['width']} > {f['room']} px; break it or "
-            f"display it): ${f['tex']}$ in #{f['section']} ({f['where']!r})" for f in info["inline"]]
+    """Inline formulas wider than the text column (at 390 px), or scrolling without the cue and the bar."""
+    bad = []
+    for f in info["inline"]:
+        where = f"${f['tex']}$ in #{f['section']} ({f['where']!r})"
+        if not f.get("fits", False):
+            bad.append(f"inline formula wider than the text column ({f['width']} > {f['room']} px; break it, "
+                       f"display it or let book.js make it scroll): {where}")
+        elif not (f["scrolls"] and f["cue"]):
+            bad.append(f"inline formula cut off with no scroll cue ({f['over']} px hidden): {where}")
+        elif not f["bar"]:
+            bad.append(f"inline formula scrolls without a visible scrollbar (book.js/book.css): {where}")
+    return bad
 
 
 def _pre_problems(info, wide_screen):
@@ -788,3 +800,67 @@ def test_chapters_with_math_are_typeset(browser):
         _unavailable("the gradient chapter was not built")
     info, _ = _load(browser, page, WIDTHS[0])
     assert info["hasMath"] and info["typeset"] > 10
+
+
+# Words whose search results have excerpts with math in them (a page's TeX is
+# still TeX in the HTML that Sphinx's search cuts the excerpt from).
+SEARCH_QUERIES = ("states", "Hessian", "dimension")
+
+_SEARCH = r"""
+(async () => {
+  const sleep = ms => new Promise(r => setTimeout(r, ms));
+  const t0 = Date.now();
+  let n = -1, stable = 0;
+  // wait until the result list and its excerpts stop growing
+  while (Date.now() - t0 < 45000 && stable < 6) {
+    await sleep(250);
+    const k = document.querySelectorAll('#search-results li, #search-results p.context').length;
+    stable = (k === n && k > 0) ? stable + 1 : 0;
+    n = k;
+  }
+  if (window.MathJax && MathJax.startup && MathJax.startup.promise) await MathJax.startup.promise;
+  await sleep(1500);
+  const ctx = [...document.querySelectorAll('#search-results p.context')];
+  const raw = ctx.map(p => { const c = p.cloneNode(true);
+    c.querySelectorAll('mjx-container').forEach(e => e.remove()); return c.textContent; })
+    .filter(t => /\\[()\[\]]|\\(frac|begin|mathbb|mathrm|top|sqrt)\b/.test(t)).map(t => t.slice(0, 160));
+  return {results: document.querySelectorAll('#search-results li').length, excerpts: ctx.length,
+          typeset: document.querySelectorAll('#search-results mjx-container').length, raw};
+})()
+"""
+
+
+def test_search_excerpts_show_no_raw_tex(browser):
+    """Search results (served over http, as Sphinx's search fetches each page for its excerpt)."""
+    import functools
+    import http.server
+    import threading
+
+    if not (HTML / "search.html").is_file():
+        _unavailable(f"{HTML / 'search.html'} is missing: run `make book` first")
+    handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(HTML))
+    handler.log_message = lambda *a, **k: None
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    bad, total = [], 0
+    try:
+        for q in SEARCH_QUERIES:
+            target = browser.call("Target.createTarget", url="about:blank")["targetId"]
+            session = browser.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+            try:
+                browser.call("Page.enable", session)
+                browser.call("Page.navigate", session,
+                             url=f"http://127.0.0.1:{server.server_port}/search.html?q={urllib.parse.quote(q)}")
+                browser.wait_for("Page.loadEventFired", session)
+                res = browser.evaluate(session, _SEARCH)
+            finally:
+                browser.call("Target.closeTarget", targetId=target)
+                browser.events = [e for e in browser.events if e.get("sessionId") != session]
+            assert res["results"] > 0, f"searching {q!r} found nothing: {res}"
+            total += res["excerpts"]
+            bad += [f"{q!r}: {t!r}" for t in res["raw"]]
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert total > 0, "no search result had an excerpt"
+    assert not bad, f"{len(bad)} search excerpt(s) show raw TeX:\n  " + "\n  ".join(bad[:20])

@@ -300,14 +300,18 @@ def _lab_problems(info):
     return bad
 
 
+# the current notebook's scroll box (other tabs have one each)
+_SCROLLER = "jupyterapp.shell.currentWidget.node.querySelector('.jp-WindowedPanel-outer')"
+
+
 def _shot(dt, session, name, when):
     shots = os.environ.get("LQR_LAB_SCREENSHOTS")
     if not shots:
         return
     out = Path(shots)
     out.mkdir(parents=True, exist_ok=True)
-    dt.evaluate(session, "(async () => { const s = document.querySelector('.jp-WindowedPanel-outer');"
-                         " if (s) s.scrollTop = 0; await new Promise(r => setTimeout(r, 800)); })()")
+    dt.evaluate(session, f"(async () => {{ const s = {_SCROLLER}; if (s) s.scrollTop = 0;"
+                         " await new Promise(r => setTimeout(r, 800)); })()")
     for i in [int(x) for x in os.environ.get("LQR_LAB_SCREENSHOT_CELLS", "").split(",") if x.strip()]:
         dt.evaluate(session, f"(async () => {{ const w = jupyterapp.shell.currentWidget.content.widgets[{i}];"
                              f" if (w) w.node.scrollIntoView(); await new Promise(r => setTimeout(r, 800)); }})()")
@@ -316,7 +320,7 @@ def _shot(dt, session, name, when):
     for k in range(int(os.environ.get("LQR_LAB_SCREENSHOT_PAGES", "3"))):
         png = dt.call("Page.captureScreenshot", session, format="png")
         (out / f"{name}-{when}-{k}.png").write_bytes(base64.b64decode(png["data"]))
-        dt.evaluate(session, f"(async () => {{ const s = document.querySelector('.jp-WindowedPanel-outer');"
+        dt.evaluate(session, f"(async () => {{ const s = {_SCROLLER};"
                              f" if (s) s.scrollTop += {HEIGHT - 150};"
                              f" await new Promise(r => setTimeout(r, 800)); }})()")
 
@@ -327,7 +331,9 @@ def test_lab(lab, browser, name):
         _unavailable(f"no notebook under {LAB_ROOT} (or LQR_LAB_NOTEBOOKS matched none)")
     base, token = lab
     dt = browser
-    session, target = dt.open_page(f"{base}/lab/tree/{name}.ipynb?token={token}", width=WIDTH, height=HEIGHT)
+    # a workspace of its own, reset: only this notebook opens (no tab of an earlier test restored)
+    url = f"{base}/lab/workspaces/lqr-{name}/tree/{name}.ipynb?reset&token={token}"
+    session, target = dt.open_page(url, width=WIDTH, height=HEIGHT)
     try:
         opened = dt.evaluate(session, _OPEN, timeout=180)
         assert opened["ok"], f"{name}: JupyterLab did not open the notebook: {opened}"

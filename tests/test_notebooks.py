@@ -169,6 +169,8 @@ def test_config_fails_on_cell_errors():
     # A failing cell is a myst-nb warning naming the notebook and its report
     # (not a Sphinx crash); the build must then fail on warnings.
     assert execute.get("raise_on_error") is False
-    assert execute["execute_notebooks"] in ("force", "cache")
+    # inline: MyST-NB runs each notebook as it reads it, and evaluates the
+    # prose's {eval} roles in its kernel (book/_ext/glue_to_eval.py)
+    assert execute["execute_notebooks"] in ("force", "cache", "inline")
     assert cfg["only_build_toc_files"] is True
     assert "sphinx-mathjax-offline" in cfg["sphinx"]["extra_extensions"]

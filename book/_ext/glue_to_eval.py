@@ -34,6 +34,7 @@ reference.
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import re
 import sys
@@ -51,7 +52,7 @@ sphinx:
 """
 
 ROLE = re.compile(r"\{glue(?::text)?\}`([^`]+)`")
-IMPORT = re.compile(r"^from myst_nb import glue( as (\w+))?\s*$", re.MULTILINE)
+IMPORT = re.compile(r"^from myst_nb import glue( as (\w+))?[ \t]*$", re.MULTILINE)
 # glue("name", ...), glue('name', ...), glue(f"{x}_err", ...); also a local alias such as _glue(
 GLUE_CALL = re.compile(r"\b_?glue\(\s*(f?)([\"'])(.*?)\2")
 
@@ -72,24 +73,132 @@ def _key_pattern(is_f, key):
     return re.compile(".+".join(re.escape(p) for p in parts) + r"\Z")
 
 
+GLUE_NAMES = ("glue", "_glue")
+
+
+def _parse(text):
+    """The cell's AST (IPython magics and shell lines blanked), or None."""
+    lines = ["" if ln.lstrip().startswith(("%", "!")) else ln for ln in text.splitlines()]
+    try:
+        return ast.parse("\n".join(lines))
+    except SyntaxError:
+        return None
+
+
+ARG = "\x00"   # stands for a glue wrapper's first argument in its templates
+
+
+def _name_pattern(node, params=()):
+    """A regex source for the names ``node`` (a glue call's first argument) can take, or None.
+
+    A string gives itself; an f-string matches anything where it is not
+    literal (``f"rep_c1_{k}"`` -> ``rep_c1_.+``); a parameter of a glue
+    wrapper (``params``) gives ``ARG``, and ``+`` joins them
+    (``name + "_s"`` -> ``ARG_s``). A name the code computes some other way
+    (a variable) gives None.
+    """
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        return re.escape(node.value)
+    if isinstance(node, ast.JoinedStr):
+        return "".join(re.escape(v.value) if isinstance(v, ast.Constant) else ".+" for v in node.values)
+    if isinstance(node, ast.Name) and node.id in params:
+        return ARG
+    if isinstance(node, ast.BinOp) and isinstance(node.op, ast.Add):
+        left, right = _name_pattern(node.left, params), _name_pattern(node.right, params)
+        if left is not None and right is not None:
+            return left + right
+    return None
+
+
+def _callee(node):
+    return node.func.id if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) else None
+
+
+def glue_wrappers(trees):
+    """{function name: templates of the names it glues} for ``glue`` and the notebook's glue wrappers.
+
+    A wrapper is a function the notebook defines that glues under (a name
+    built from) its first argument, such as reproducing's ``gtext(name, x)``
+    (``glue(name, sig(x))``: template ``ARG``) or hessian's
+    ``glue(name, value)`` (``_glue(name, ...)`` and ``_glue(name + "_s", ...)``:
+    templates ``ARG`` and ``ARG_s``). Its calls are glue sites too.
+    """
+    templates = {name: {ARG} for name in GLUE_NAMES}
+    changed = True
+    while changed:
+        changed = False
+        for tree in trees:
+            for fn in ast.walk(tree):
+                if not isinstance(fn, ast.FunctionDef) or not fn.args.args:
+                    continue
+                first = fn.args.args[0].arg
+                for call in ast.walk(fn):
+                    inner = templates.get(_callee(call))
+                    if not inner or not call.args:
+                        continue
+                    pat = _name_pattern(call.args[0], (first,))
+                    if pat is None or ARG not in pat:
+                        continue
+                    new = {t.replace(ARG, pat) for t in inner} - templates.setdefault(fn.name, set())
+                    if new:
+                        templates[fn.name] |= new
+                        changed = True
+    return templates
+
+
 def glue_sites(nb):
-    """[(cell index, pattern)] of every glue call in the code cells, in order."""
+    """[(cell index, pattern)] of every glue call in the code cells, in order.
+
+    A call to ``glue`` or to a glue wrapper (``glue_wrappers``) whose name is
+    a string, an f-string (``f"rep_vi_{nn}"`` in a loop: every name it can
+    give matches) or a sum of these is a site, for each name the wrapper
+    makes of it; the wrapper's own inner call (``glue(name, ...)``) is not.
+    A cell that does not parse falls back to a regex for ``glue("name"`` /
+    ``glue(f"..."``.
+    """
+    cells = [(i, c) for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"]
+    trees = {i: _parse(_source(c)) for i, c in cells}
+    wrappers = glue_wrappers([t for t in trees.values() if t is not None])
     sites = []
-    for i, cell in enumerate(nb["cells"]):
-        if cell["cell_type"] != "code":
+    for i, cell in cells:
+        tree = trees[i]
+        if tree is None:
+            for m in GLUE_CALL.finditer(_source(cell)):
+                sites.append((i, _key_pattern(m.group(1) == "f", m.group(3))))
             continue
-        for m in GLUE_CALL.finditer(_source(cell)):
-            sites.append((i, _key_pattern(m.group(1) == "f", m.group(3))))
-        # a wrapper such as hessian's glue(name, value) that also glues name + "_s"
-        for m in re.finditer(r"_?glue\(\s*name\s*\+\s*([\"'])(\w+)\1", _source(cell)):
-            sites.append((i, re.compile(r".+" + re.escape(m.group(2)) + r"\Z")))
+        for call in ast.walk(tree):
+            if _callee(call) in wrappers and call.args:
+                pat = _name_pattern(call.args[0])
+                if pat is not None:
+                    sites += [(i, re.compile(t.replace(ARG, pat) + r"\Z")) for t in wrappers[_callee(call)]]
     return sites
 
 
+def _bases(name, templates):
+    """The names a glue wrapper may have been called with to glue ``name`` (``x_s`` -> ``x_s``, ``x``)."""
+    out = [name]
+    for t in sorted(templates):
+        m = re.fullmatch(re.escape(t).replace(re.escape(ARG), "(.+)"), name)
+        if m and m.group(1) not in out:
+            out.append(m.group(1))
+    return out
+
+
 def forward_references(nb):
-    """[(markdown cell, name, first glue cell or None)] for uses before (or without) a glue."""
+    """[(markdown cell, name, first glue cell or None)] for uses before (or without) a glue.
+
+    A name is glued where a glue site (``glue_sites``) matches it or, for a
+    ``glue(key, ...)`` in a loop over names the code spells out, where the
+    name (or what a wrapper makes it from) first stands in the code as a
+    string or a keyword argument. Names built at run time that the code does
+    not spell out cannot be placed here; the book's build and
+    tests/test_lab.py fail on them (``glued[...]`` raises KeyError).
+    """
     sites = glue_sites(nb)
-    code = [(j, _source(c)) for j, c in enumerate(nb["cells"]) if c["cell_type"] == "code"]
+    cells = [(j, c) for j, c in enumerate(nb["cells"]) if c["cell_type"] == "code"]
+    code = [(j, _source(c)) for j, c in cells]
+    trees = [t for t in (_parse(src) for _, src in code) if t is not None]
+    templates = set().union(*glue_wrappers(trees).values())
     bad = []
     for i, cell in enumerate(nb["cells"]):
         if cell["cell_type"] != "markdown":
@@ -97,11 +206,12 @@ def forward_references(nb):
         for m in ROLE.finditer(_source(cell)):
             name = m.group(1).partition(":")[0].strip()
             first = next((j for j, pat in sites if pat.match(name)), None)
-            # glued in a loop over a dict: the name stands in the code as a string or a keyword
-            named = re.compile(rf"([\"']){re.escape(name)}\1|\b{re.escape(name)}\s*=(?!=)")
-            literal = next((j for j, src in code if named.search(src)), None)
-            if literal is not None and (first is None or literal < first):
-                first = literal
+            for base in _bases(name, templates):
+                # glued in a loop over a dict: the name stands in the code as a string or a keyword
+                named = re.compile(rf"([\"']){re.escape(base)}\1|\b{re.escape(base)}\s*=(?!=)")
+                literal = next((j for j, src in code if named.search(src)), None)
+                if literal is not None and (first is None or literal < first):
+                    first = literal
             if first is None or first > i:
                 bad.append((i, name, first))
     return bad
@@ -126,7 +236,8 @@ def move_hidden_glue_up(nb):
                 continue
             cells = nb["cells"]
             between = cells[i + 1:j]
-            if "remove-cell" in _tags(cells[j]) and all(c["cell_type"] == "markdown" for c in between):
+            # never above the chapter's title cell (tests/test_notebooks.py: the first cell is the title)
+            if i > 0 and "remove-cell" in _tags(cells[j]) and all(c["cell_type"] == "markdown" for c in between):
                 cells.insert(i, cells.pop(j))
                 moved += 1
                 break

@@ -118,6 +118,9 @@ sphinx:
     math_numfig: true
     math_eqref_format: "({number})"
     nb_merge_streams: true
+    # Markdown outputs (display(Markdown(...)): the results tables) are parsed as
+    # MyST, which has tables; commonmark, the default, would show them raw
+    nb_render_markdown_format: myst
     # {eval}`glued["name:spec"]` (book/_ext/glue_to_eval.py; bookstyle.glued): the only
     # expression the prose may evaluate in the kernel
     nb_eval_name_regex: '^glued\["[^"\\]+"\]$'

@@ -72,3 +72,12 @@ def test_conversion_keeps_the_spec_and_the_import():
     assert src[0] == "from bookstyle import glue as _glue, glued\n"
     assert src[1] == "from bookstyle import glue, glued\n"
     assert src[2] == 'x = {eval}`glued["a:.3g"]`, y = {eval}`glued["b"]`.'
+
+
+def test_a_glue_cell_moves_between_the_title_and_its_text():
+    nb = _nb(_md("(sec-x)=\n# Title\n\nThe error is {glue:text}`err:.1e`."),
+             _code("glue('err', 1e-15)", tags=["remove-cell"]), _md("## Next"))
+    assert g2e.move_hidden_glue_up(nb) == 1
+    src = ["".join(c["source"]) for c in nb["cells"]]
+    assert src[0] == "(sec-x)=\n# Title" and src[1] == "glue('err', 1e-15)"
+    assert src[2] == "The error is {glue:text}`err:.1e`." and not g2e.forward_references(nb)

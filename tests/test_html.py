@@ -487,7 +487,8 @@ _INSPECT = r"""
     const room = Math.min(column.width, block.getBoundingClientRect().width);
     const fits = box.width <= room + 1 && box.right <= column.right + 1;
     // book.js makes a formula wider than its line a box that scrolls (with the cue and the bar)
-    const over = c.scrollWidth - c.clientWidth;
+    // (an inline box has no clientWidth: only a formula book.js made a box can scroll)
+    const over = c.classList.contains('lqr-wide-inline') ? c.scrollWidth - c.clientWidth : 0;
     if (fits && over <= 1) return;
     const adm = c.closest('.admonition');
     const sec = c.closest('section');

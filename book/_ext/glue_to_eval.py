@@ -221,13 +221,35 @@ def _tags(cell):
     return set(cell.get("metadata", {}).get("tags", []))
 
 
+def _split_title(nb):
+    """Split the first cell after its ``# Title`` line; True if it was split.
+
+    The chapter's first cell must stay its title (tests/test_notebooks.py),
+    so a hidden glue cell moves between the title and the text below it.
+    """
+    cell = nb["cells"][0]
+    lines = _source(cell).splitlines(keepends=True)
+    at = next((k for k, ln in enumerate(lines) if ln.startswith("# ")), None)
+    rest = "".join(lines[at + 1:]).lstrip("\n") if at is not None else ""
+    if cell["cell_type"] != "markdown" or not rest.strip():
+        return False
+    _set_source(cell, "".join(lines[:at + 1]).rstrip("\n"))
+    new = {"cell_type": "markdown", "metadata": {}, "source": []}
+    if "id" in cell:
+        new["id"] = cell["id"] + "-text"
+    _set_source(new, rest)
+    nb["cells"].insert(1, new)
+    return True
+
+
 def move_hidden_glue_up(nb):
     """Fix the forward references that a move cannot change: number of cells moved.
 
     When the cell that glues a name the text uses is a hidden code cell
     (``remove-cell``: no output on the page) and only Markdown cells stand
     between the text and it, moving it up to just before the text changes
-    neither the page nor what runs before what.
+    neither the page nor what runs before what. The text of the title cell
+    is split from its title first (the title stays the first cell).
     """
     moved = 0
     while True:
@@ -236,8 +258,11 @@ def move_hidden_glue_up(nb):
                 continue
             cells = nb["cells"]
             between = cells[i + 1:j]
-            # never above the chapter's title cell (tests/test_notebooks.py: the first cell is the title)
-            if i > 0 and "remove-cell" in _tags(cells[j]) and all(c["cell_type"] == "markdown" for c in between):
+            if "remove-cell" in _tags(cells[j]) and all(c["cell_type"] == "markdown" for c in between):
+                if i == 0:
+                    if not _split_title(nb):
+                        continue
+                    break   # the indices moved: look again
                 cells.insert(i, cells.pop(j))
                 moved += 1
                 break

@@ -31,6 +31,9 @@
     }
   }
   function all() {
+    // first the boxes that book.js makes (wide inline formulas, figures that bleed)
+    if (window.lqrInlineMath) window.lqrInlineMath();
+    if (window.lqrFigures) window.lqrFigures();
     document.querySelectorAll(SELECTOR).forEach(function (el) {
       if (!el.dataset.lqrCue) {
         el.dataset.lqrCue = "1";
@@ -122,26 +125,38 @@
         c.classList.add("lqr-wide-inline");
       }
     });
-    if (window.lqrScrollCues) window.lqrScrollCues();
   }
+  // run by the scroll-cue code above (on load, resize, MathJax ready, a dropdown opened)
   window.lqrInlineMath = inline;
-  function start() {
-    var tries = 0, timer = setInterval(function () {
-      tries += 1;
-      if (window.MathJax && MathJax.startup && MathJax.startup.promise) {
-        clearInterval(timer);
-        MathJax.startup.promise.then(inline);
-      } else if (tries > 100) {
-        clearInterval(timer);
-      }
-    }, 100);
-    window.addEventListener("resize", inline);
+})();
+
+// Figures on a phone. The SVG figures are 4.8 in wide plus the margin that
+// matplotlib's tight bounding box adds (354-388 pt); in a 358-px text column
+// they were shrunk, and their sub- and superscripts (tick exponents, label
+// subscripts: 0.7 of 11.5 pt) fell below 8 px. A figure that would be shrunk
+// on a narrow screen takes the whole width of the screen instead (its box
+// reaches out to the window's edges; nothing wider than the window).
+(function () {
+  function figures() {
+    var vw = document.documentElement.clientWidth;
+    document.querySelectorAll("main img").forEach(function (img) {
+      var box = img.parentElement;
+      while (box && box.parentElement && getComputedStyle(box).display.indexOf("inline") === 0) box = box.parentElement;
+      img.classList.remove("lqr-bleed");
+      img.style.removeProperty("margin-left");
+      img.style.removeProperty("max-width");
+      if (vw >= 720 || !img.naturalWidth || !box) return;
+      var room = box.getBoundingClientRect();
+      var s = getComputedStyle(box);
+      var left = room.left + parseFloat(s.paddingLeft) + parseFloat(s.borderLeftWidth);
+      var width = box.clientWidth - parseFloat(s.paddingLeft) - parseFloat(s.paddingRight);
+      if (img.naturalWidth <= width + 1 || left < 0) return;
+      img.classList.add("lqr-bleed");
+      img.style.marginLeft = (-left) + "px";
+      img.style.maxWidth = vw + "px";
+    });
   }
-  if (document.readyState === "loading") {
-    document.addEventListener("DOMContentLoaded", start);
-  } else {
-    start();
-  }
+  window.lqrFigures = figures;
 })();
 
 // Search results: Sphinx builds each excerpt from the page's HTML text, where

@@ -307,11 +307,13 @@ class PointAccuracy:
         """Warn once if the solve for ``X`` (P: ``adjoint``, Sigma) may miss the bound: ``error_factor kappa |W| eps``
         (``W``: that solve's ``T^{-1}(I)``; bounded first by the solver's free bound, then ``|X|_F / lmin`` of Q or
         Sigma_eff), in the user's or :func:`balancing`'s coordinates; a value asked alone is judged as with E."""
-        if not self.enabled or self.warned or self.pt.stein.free_estimate() <= (bound := warn_rtol(self.pt.lqr.dtype)):
+        if not self.enabled or self.warned:
             return
-        pt, w, eps = self.pt, self.pt.lqr._weights, _finfo(self.pt.lqr.dtype)[0]
-        nA, nK = _norm(pt.Acl), _norm(pt.K)
-        f = pt.stein.error_factor * eps * _kappa(pt.lqr.gamma, nA, w.nB, nK)
+        pt, w, eps, bound = self.pt, self.pt.lqr._weights, _finfo(self.pt.lqr.dtype)[0], warn_rtol(self.pt.lqr.dtype)
+        kappa = _kappa(pt.lqr.gamma, _norm(pt.Acl), w.nB, _norm(pt.K))  # a huge K along B's null space: fl(A - BK)
+        if pt.stein.free_estimate() * kappa <= bound:
+            return
+        f = pt.stein.error_factor * eps * kappa
         lo = w.q if adjoint else w.sm
         if (lo > 0 and f * _norm(X) / lo <= bound) or (est := f * pt.stein.conditions()[adjoint]) <= bound:
             return

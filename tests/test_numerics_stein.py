@@ -256,10 +256,10 @@ class TestValueAskedAlone:
     def blind_slow_mode(margin, blind, seed=0):
         # a normal closed loop (K = 0) with one slow mode at 1 - margin; Q (or Sigma_eff) does not see it
         rng = np.random.default_rng(seed)
-        O, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+        Orth, _ = np.linalg.qr(rng.standard_normal((3, 3)))
         g = 0.9
-        A = O @ np.diag([1 - margin, 0.5, 0.3]) @ O.T / math.sqrt(g)
-        v = O[:, :1]
+        A = Orth @ np.diag([1 - margin, 0.5, 0.3]) @ Orth.T / math.sqrt(g)
+        v = Orth[:, :1]
         W = np.eye(3) - v @ v.T  # PSD, blind to v
         Q, S = (W, np.eye(3)) if blind == "Q" else (np.eye(3), W)
         return LQR(A, rng.standard_normal((3, 1)), Q, np.eye(1), S, S if blind == "Sigma" else np.eye(3), g)

@@ -50,6 +50,19 @@ class TestGainCancellation:
         if c == 0:  # at K* itself: accurate and silent
             assert not errs["warned"] and worst < BOUND, errs
 
+    @pytest.mark.parametrize("c", [0.0, 1e10, 1e11, 1e12])
+    @pytest.mark.parametrize("value", ["P", "Sigma", "cost"])
+    def test_value_asked_alone_accurate_or_warned(self, c, value):
+        # issue 26: asked alone on a fresh point, P was off by 2.4e-5 at |K| = 2e12, silently (the free bound
+        # of the doubling path did not count fl(A - BK)'s cancellation)
+        lqr, K = duplicated_actuator(c)
+        ref = oracle.reference(lqr, K, dps=60)
+        with recorded() as caught:
+            got = getattr(PolicyPoint(lqr, K), value)
+        assert caught or rel(got, ref[value]) < BOUND
+        if c == 0:
+            assert not caught
+
 
 def change_of_units(base, spread):
     """``base`` in the units ``x = T x~``, ``T = diag(2^k)``, ``k`` from 0 to ``spread`` (exact in floats),

@@ -3,7 +3,10 @@ Newton-CG and scipy's BFGS / trust-ncg, measured side by side in one run.
 
     python bench/structured_gains.py            # full run (about 5 minutes on the loaded 2-core dev machine)
     python bench/structured_gains.py --quick    # smoke run (< 30 s)
-    python bench/structured_gains.py --scale    # the building at N = 10, 25, 50, 100 (see scale_main)
+    python bench/structured_gains.py --scale    # the building at N = 10, 25, 50, 100 (see scale_main), then the
+                                                # small examples (1e-10 within 10 iterations); 25 to 30 CPU minutes
+    python bench/structured_gains.py --scale --sizes 100 --no-small   # one size only (--slow-starts: fewer starts
+                                                                      # for the methods other than Newton-CG)
     python bench/structured_gains.py --scale --quick    # the same at N = 4, 8 (< 1 minute)
 
 Two problems (lqrlib.systems):
@@ -132,14 +135,14 @@ class SteinCount:
         SteinSolver._solve = self._orig
 
 
-def riccati_unit(lqr, repeats=3):
-    """Median seconds of one ``scipy.linalg.solve_discrete_are`` on the discounted system."""
+def riccati_unit(lqr, repeats=3, clock=time.perf_counter):
+    """Median seconds (of ``clock``) of one ``scipy.linalg.solve_discrete_are`` on the discounted system."""
     A, B, Q, R = (x.detach().numpy() for x in (lqr.A, lqr.B, lqr.Q, lqr.R))
     g, times = math.sqrt(lqr.gamma), []
     for _ in range(repeats):
-        a = time.perf_counter()
+        a = clock()
         scipy.linalg.solve_discrete_are(g * A, g * B, Q, R)
-        times.append(time.perf_counter() - a)
+        times.append(clock() - a)
     return statistics.median(times)
 
 
@@ -168,20 +171,23 @@ def scale_main(args):
 
     story_actuator_building(N), SparsityPattern(neighbour_pattern(N, 1)), theta0 = 0.1 N(0, I) (seeded,
     redrawn until gamma-stabilizing); one run per start (medians over starts); the unit is the median of
-    three scipy.linalg.solve_discrete_are on the same system, timed in the same run. L-BFGS-B's line search
-    compares rounded costs and stops short of 1e-8 here, so it is also compared at 1e-6, from the same runs
-    (the first iterate at or below it). For a sparsity
-    pattern the classical iteration's step (E Sigma = 0 on the pattern, P and Sigma frozen) is the
+    three scipy.linalg.solve_discrete_are on the same system, timed in the same run. Seconds are CPU
+    seconds of this process (time.process_time; one thread everywhere: torch's and, with
+    OPENBLAS_NUM_THREADS=1, scipy's), so that the load of a shared machine does not enter; the time to
+    a tolerance is the run's CPU seconds times the share of its wall time (History.time) spent until then.
+    L-BFGS-B's line search compares rounded costs and stops short of 1e-8 here, so it is also compared at
+    1e-6, from the same runs (the first iterate at or below it). For a sparsity pattern the classical
+    iteration's step (E Sigma = 0 on the pattern, P and Sigma frozen) is the
     Gauss-Newton step, so Moerder and Calise's step control is Gauss-Newton with Armijo (one row).
     ``--slow-starts`` caps the starts of the methods other than Newton-CG at the largest N.
     """
-    sizes = (4, 8) if args.quick else (10, 25, 50, 100)
+    sizes = (4, 8) if args.quick else tuple(args.sizes)
     tol, summary = 1e-8, []
     for N in sizes:
         lqr, pol, starts = next(iter(problems(N, 2 if args.quick else args.starts).values()))
-        unit = riccati_unit(lqr)
+        unit = riccati_unit(lqr, clock=time.process_time)
         print(f"\n== N = {N}: n = {lqr.n}, m = {lqr.m}, p = {pol.p}; one Riccati solve (scipy DARE) = "
-              f"{unit:.3g} s; {len(starts)} starts ==")
+              f"{unit:.3g} CPU s; {len(starts)} starts ==")
         res = {}
         for name, (fn, cap, largest) in SCALE_METHODS.items():
             if N > largest:
@@ -190,25 +196,28 @@ def scale_main(args):
             rows = []
             for t0 in use:
                 with SteinCount() as sc:
-                    a = time.perf_counter()
+                    a = time.process_time()
                     h = fn(lqr, pol, t0, tol, cap)
-                    sec = time.perf_counter() - a
+                    sec = time.process_time() - a
                 rows.append({"h": h, "sec": sec, "units": sec / unit, "stein": sc.count})
             res[name] = rows
         for rows in res.values():
             for r in rows:
-                r["tight"], r["loose"] = time_to(r["h"], tol) / unit, time_to(r["h"], LOOSE) / unit
+                share = r["sec"] / float(r["h"].time[-1]) / unit  # CPU seconds per wall second, in units
+                r["tight"], r["loose"] = time_to(r["h"], tol) * share, time_to(r["h"], LOOSE) * share
         out = []
         for name, rows in res.items():
             conv = [r for r in rows if r["h"].converged]
             ratio, ratio6 = (_median([res[LBFGS][i][key] / r[key] for i, r in enumerate(rows[:len(res[LBFGS])])
                                       if math.isfinite(r[key] + res[LBFGS][i][key])]) for key in ("tight", "loose"))
-            out.append([name, f"{len(conv)}/{len(rows)}", f"{_median([r['h'].iterations for r in conv]):.0f}",
-                        f"{_median([r['stein'] for r in conv]):.0f}", f"{_median([r['sec'] for r in conv]):.3g}",
+            out.append([name, f"{len(conv)}/{len(rows)}", f"{_median([r['h'].iterations for r in rows]):.0f}",
+                        f"{_median([r['stein'] for r in rows]):.0f}", f"{_median([r['sec'] for r in conv]):.3g}",
                         f"{_median([r['units'] for r in conv]):.3g}", f"{ratio:.3g}",
                         f"{_median([r['loose'] for r in rows if math.isfinite(r['loose'])]):.3g}", f"{ratio6:.3g}",
                         f"{max(r['h'].relative_grad[-1] for r in rows):.1e}"])
-        print(table(["method", "reached", "iterations", "Stein solves", "seconds", "Riccati units",
+        print("iterations and Stein solves: medians over all runs (to 1e-8 or the stop); CPU s and Riccati units: "
+              "over the runs that reached 1e-8")
+        print(table(["method", "reached", "iterations", "Stein solves", "CPU s", "Riccati units",
                      "L-BFGS-B / it", "units to 1e-6", "L-BFGS-B / it (1e-6)", "worst final"], out))
         print("L-BFGS-B stop reasons: " + "; ".join(sorted({r["h"].reason for r in res[LBFGS]})))
         cg = res[CG]
@@ -219,6 +228,49 @@ def scale_main(args):
     for N, ok, k, worst, least in summary:
         print(f"N = {N:3d}: {ok}/{k} starts within 50 units (worst {worst:.3g}); "
               f"L-BFGS-B / Newton-CG time to 1e-6 >= {least:.3g}")
+    N, ok, k, worst, least = summary[-1]
+    print(f"moonshot at N = {N}: {ok}/{k} starts within 50 Riccati units: {'PASS' if ok == k else 'FAIL'}; "
+          f"L-BFGS-B >= 3x slower from every start (to 1e-6: it does not reach 1e-8): "
+          f"{'PASS' if least >= 3 else 'FAIL'} (least ratio {least:.3g})")
+    if not args.no_small:
+        small_examples(args)
+
+
+def small_examples(args):
+    """The moonshot's second half: starts from which a second-order rule reaches 1e-10 within 10 iterations.
+
+    The output-feedback example (theta0 uniform in [-2, 2]^2), the decentralized building at N = 6 and 10
+    (theta0 = 0.1 N(0, I)) and output feedback on stable_random_system(8, 2, seed) with a random 4 x 8 C
+    (theta0 = 0.3 N(0, I)), all redrawn until gamma-stabilizing; ``--small-starts`` starts each.
+    """
+    n = 4 if args.quick else args.small_starts
+    cases = {f"building N = {N}": problems(N, n)["building"] for N in ((4,) if args.quick else (6, 10))}
+    cases["output-feedback example"] = problems(4, n)["example"]
+    for seed in range(1 if args.quick else 3):
+        lqr = systems.stable_random_system(8, 2, seed)
+        rng = np.random.default_rng(100 + seed)
+        pol, starts = OutputFeedback(rng.standard_normal((4, 8)), 2), []
+        while len(starts) < n:
+            t = torch.as_tensor(0.3 * rng.standard_normal(pol.p))
+            if lqr.is_stabilizing(pol.gain(t)):
+                starts.append(t)
+        cases[f"random output feedback, seed {seed}"] = (lqr, pol, starts)
+    rules = ("newton", "newton_gn", "newton_cg")
+    print("\n== small examples: starts reaching a relative gradient of 1e-10 within 10 iterations ==")
+    out, totals = [], dict.fromkeys(rules, 0)
+    for case, (lqr, pol, starts) in cases.items():
+        row = [case, f"n = {lqr.n}, p = {pol.p}"]
+        for rule in rules:
+            ok = sum(run(lqr, t, rule, policy=pol, grad_tol=1e-10, max_iter=10).converged for t in starts)
+            totals[rule] += ok
+            row.append(f"{ok}/{len(starts)}")
+        out.append(row)
+    total = sum(len(c[2]) for c in cases.values())
+    out.append(["all", ""] + [f"{totals[r]}/{total} ({100 * totals[r] / total:.0f} %)" for r in rules])
+    print(table(["problem", "size"] + list(rules), out))
+    best = max(rules, key=totals.get)
+    print(f"moonshot (>= 95 % of starts, one rule): {best} {totals[best]}/{total}: "
+          f"{'PASS' if totals[best] >= 0.95 * total else 'FAIL'}")
 
 
 def main(argv=None):
@@ -226,8 +278,11 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="3 starts, 4 stories, 1 repeat")
     ap.add_argument("--scale", action="store_true", help="the building at N = 10, 25, 50, 100 (scale_main)")
     ap.add_argument("--slow-starts", type=int, default=10, help="starts of the other methods at the largest N")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[10, 25, 50, 100], help="stories N (--scale)")
+    ap.add_argument("--no-small", action="store_true", help="--scale without the small examples")
     ap.add_argument("--stories", type=int, default=6)
     ap.add_argument("--starts", type=int, default=10)
+    ap.add_argument("--small-starts", type=int, default=20, help="starts per small example (--scale)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--threads", type=int, default=1, help="torch threads (0: torch's default)")
     args = ap.parse_args(argv)
@@ -294,9 +349,9 @@ def main(argv=None):
             b = [r["sec"] / sub[name][i]["sec"] for i, r in enumerate(sub["scipy BFGS"])
                  if r["h"].converged and sub[name][i]["h"].converged]
             verdict[(prob, name)] = (ok, len(hs), statistics.median(b) if b else math.nan)
-    print("\n== moonshot: Newton to 1e-10 in <= 10 iterations from >= 9/10 starts; faster than BFGS on the building ==")
+    print("\n== moonshot: Newton to 1e-10 in <= 10 iterations from >= 95 % of starts; faster than BFGS (building) ==")
     for (prob, name), (ok, n, bfgs) in verdict.items():
-        print(f"{prob:9s} {name:42s} {ok}/{n} starts: {'PASS' if ok >= 0.9 * n else 'FAIL'};  "
+        print(f"{prob:9s} {name:42s} {ok}/{n} starts: {'PASS' if ok >= 0.95 * n else 'FAIL'};  "
               f"BFGS seconds / its seconds to {1e-6:g} (median over starts) = {bfgs:.2f}"
               + (f" ({'PASS' if bfgs > 1 else 'FAIL'})" if prob == "building" else ""))
 

@@ -169,8 +169,7 @@ def _damped_solve(H, g, damping):
         if int(info) == 0:
             return -torch.cholesky_solve(g.unsqueeze(-1), L).squeeze(-1), delta
         delta = max(2 * delta, base)
-    raise LQRInputError(
-        "diagonal damping did not make the Hessian positive definite in 200 doublings")
+    raise LQRInputError("diagonal damping did not make the Hessian positive definite in 200 doublings")
 
 
 def _truncated_cg(hvp, g, max_iter, precondition=None, rel=math.inf):
@@ -202,12 +201,9 @@ def _truncated_cg(hvp, g, max_iter, precondition=None, rel=math.inf):
 
 def _direction(tp, rule, damping):
     """``(d, shift, negative curvature)`` of ``rule`` at the :class:`ThetaPoint` ``tp``."""
-    if rule == "gradient":
-        return -tp.grad, 0.0, False
-    if rule == "natural":
-        return tp.natural_direction(), 0.0, False
-    if rule == "gauss_newton":
-        return tp.gauss_newton_direction(), 0.0, False
+    simple = {"gradient": lambda: -tp.grad, "natural": tp.natural_direction, "gauss_newton": tp.gauss_newton_direction}
+    if rule in simple:  # the rules without a Hessian
+        return simple[rule](), 0.0, False
     if rule in ("newton", "newton_gn"):
         return (*_damped_solve(tp.hessian, tp.grad, damping), False)
     d, negative = _truncated_cg(tp.hvp, tp.grad, 2 * tp.grad.numel(), tp.gauss_newton_solve, relative_gradient(tp))
@@ -332,14 +328,14 @@ def _update(lqr, tp, d, rule, line_search, a0, armijo):
             return ThetaPoint(tp.policy, best[1], tp.theta + best[0]), 1.0, 2
         new, a, used = _update(lqr, tp, d_gn, "gauss_newton", line_search, a0, armijo)
         return new, a, used + 2
-    pol, D = tp.policy, tp.policy.gain(d)  # trials at K + a K(d), the identity along the exact a K(d)
+    D = tp.policy.gain(d)  # trials at K + a K(d), the identity along the exact a K(d)
     if line_search == "fixed":
         new, a = _point_or_none(lqr, tp.K + a0 * D), a0
     else:
         a, new = armijo_step(lqr, tp.point, D, a0, armijo)
     if new is None:
         return None, None, 1 if line_search == "fixed" else armijo.tries
-    return ThetaPoint(pol, new, tp.theta + a * d), a, 1 + round(math.log(a / a0) / math.log(armijo.shrink))
+    return ThetaPoint(tp.policy, new, tp.theta + a * d), a, 1 + round(math.log(a / a0) / math.log(armijo.shrink))
 
 
 def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol, K_star, max_iter, armijo):
@@ -349,8 +345,7 @@ def _check_run(lqr, rule, policy, line_search, step_size, damping, grad_tol, tol
         if value is not None and not isinstance(value, kind):
             raise LQRInputError(f"{name} must be an lqrlib.{kind.__name__}, got {type(value).__name__}")
     max_iter = check_positive_int(max_iter, "max_iter", minimum=0)
-    grad_tol = None if grad_tol is None else check_positive_float(grad_tol, "grad_tol")
-    tol = None if tol is None else check_positive_float(tol, "tol")
+    grad_tol, tol = (x if x is None else check_positive_float(x, s) for x, s in ((grad_tol, "grad_tol"), (tol, "tol")))
     a0 = _DEFAULT_STEP[rule] if step_size is None else check_positive_float(step_size, "step_size")
     K_star = lqr.optimal_gain() if K_star is None and tol is not None else K_star
     return a0, grad_tol, tol, None if K_star is None else lqr.as_gain(K_star, "K_star").detach(), max_iter

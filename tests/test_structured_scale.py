@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from lqrlib import FullGain, OutputFeedback, SparsityPattern, relative_gradient, run, systems
-from lqrlib.optimizers import _identity, _truncated_cg
+from lqrlib import FullGain, OutputFeedback, SparsityPattern, armijo_step, optimizers, relative_gradient, run, systems
 
 
 def _inner(X, Y):
@@ -63,7 +62,7 @@ def test_identity_along_the_exact_step_is_the_cost_difference():
     tp = pol.at(lqr, _start(lqr, pol, 1))
     d = -tp.grad * (1e-3 / float(tp.grad.norm()))
     new = pol.at(lqr, tp.theta + d)
-    exact = _identity(tp.point, new.point, pol.gain(d))
+    exact = optimizers._identity(tp.point, new.point, pol.gain(d))
     assert exact == pytest.approx(float(tp.point.cost_difference(new.point)), rel=1e-9)
     assert exact < 0
 
@@ -81,15 +80,15 @@ def test_preconditioned_cg_solves_a_positive_definite_system_in_few_products():
             return H @ v
         return hvp
 
-    d, neg = _truncated_cg(counted("plain"), g, 200, rel=1e-12)
+    d, neg = optimizers._truncated_cg(counted("plain"), g, 200, rel=1e-12)
     M = H + 1e-2 * torch.eye(40, dtype=torch.float64)  # a close preconditioner
-    d_pre, neg_pre = _truncated_cg(counted("pre"), g, 200, lambda r: torch.linalg.solve(M, r), rel=1e-12)
+    d_pre, neg_pre = optimizers._truncated_cg(counted("pre"), g, 200, lambda r: torch.linalg.solve(M, r), rel=1e-12)
     assert not neg and not neg_pre
     for x in (d, d_pre):
         assert float((H @ x + g).norm()) <= 1e-6 * float(g.norm())
     assert calls["pre"] < calls["plain"] / 3
     # negative curvature at the first product: the preconditioned steepest descent direction
-    d_neg, met = _truncated_cg(lambda v: -v, g, 10, lambda r: 2 * r)
+    d_neg, met = optimizers._truncated_cg(lambda v: -v, g, 10, lambda r: 2 * r)
     assert met and torch.equal(d_neg, -2 * g)
 
 
@@ -137,10 +136,12 @@ def test_armijo_decides_on_the_exact_in_class_step():
     d = -torch.linalg.solve(tp.hessian, tp.grad)
     model = float(tp.grad @ d + 0.5 * d @ tp.hessian @ d)  # the true change, to third order in |d|
     D = pol.gain(d)
-    new = lqr.at(tp.K + D)
-    assert _identity(tp.point, new, D) == pytest.approx(model, rel=0.05)
     rounding = 1e-3 * torch.finfo(torch.float64).eps * abs(float(tp.cost))
-    assert abs(model) < rounding  # below what the difference of two rounded gains resolves
+    assert model < 0 and abs(model) < rounding  # below what the difference of two rounded gains resolves
+    # the stall: the old test (the identity between the rounded gains) rejected this unit Newton step
+    a, new = armijo_step(lqr, tp.point, D, 1.0)
+    assert a == 1.0
+    assert optimizers._identity(tp.point, new, D) == pytest.approx(model, rel=0.05)
     # and the rules reach 1e-10 from every start of the example's square (the stall was at 2.6e-9)
     rng = np.random.default_rng(5)
     for _ in range(6):

@@ -240,21 +240,15 @@ def test_zoh_singular_state_matrix():
 
 
 @pytest.mark.parametrize(
-    "A, B, ts, match",
-    [
-        (np.zeros((2, 3)), np.zeros((2, 1)), 0.1, "A_c must be square"),
-        (np.zeros(2), np.zeros((2, 1)), 0.1, "A_c must be a 2-D matrix"),
-        (np.zeros((2, 2)), np.zeros((3, 1)), 0.1, "B_c must have n=2 rows"),
-        (np.zeros((2, 2)), np.zeros((2, 1)), 0.0, "ts must be positive"),
-        (np.zeros((2, 2)), np.zeros((2, 1)), -0.1, "ts must be positive"),
-        (np.zeros((2, 2)), np.zeros((2, 1)), float("inf"), "ts must be a finite real number"),
-        (np.zeros((2, 2)), np.zeros((2, 1)), float("nan"), "ts must be a finite real number"),
-        (np.full((2, 2), np.nan), np.zeros((2, 1)), 0.1, "A_c must have finite entries"),
-    ],
+    "ts, match",
+    [(0.0, "ts must be positive"), (-0.1, "ts must be positive"), (float("inf"), "ts must be a finite real number"),
+     (float("nan"), "ts must be a finite real number")],
 )
-def test_zoh_rejects_bad_input(A, B, ts, match):
-    with pytest.raises(ValueError, match=match):
-        zoh(A, B, ts)
+def test_zoh_sample_time_is_checked_by_the_builders(ts, match):
+    # _zoh is private and gets the builders' own matrices; they check ts before it is called
+    for build in (shear_building, systems.story_actuator_building):
+        with pytest.raises(ValueError, match=match):
+            build(3, ts=ts)
 
 
 # ---------------------------------------------------------------------------

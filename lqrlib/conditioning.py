@@ -304,9 +304,8 @@ class PointAccuracy:
                       stacklevel=_user_stacklevel())
 
     def check_solve(self, X, adjoint):
-        """Warn once if the solve for ``X`` (P: ``adjoint``, Sigma) may miss the bound: ``error_factor kappa |W| eps``
-        (``W``: that solve's ``T^{-1}(I)``; bounded first by the solver's free bound, then ``|X|_F / lmin`` of Q or
-        Sigma_eff), in the user's or :func:`balancing`'s coordinates; a value asked alone is judged as with E."""
+        """Warn once if the solve for ``X`` (P: ``adjoint``, Sigma) may miss the bound ``error_factor kappa |W| eps``
+        (``W = T^{-1}(I)``; first the free bound, then ``|X|_F / lmin(Q or Sigma_eff)``), in user or balanced units."""
         if not self.enabled or self.warned:
             return
         pt, w, eps, bound = self.pt, self.pt.lqr._weights, _finfo(self.pt.lqr.dtype)[0], warn_rtol(self.pt.lqr.dtype)

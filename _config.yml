@@ -25,8 +25,12 @@ exclude_patterns:
 
 execute:
   # Every build runs every notebook from scratch: a figure in the book is
-  # always what the code in the book produces today.
-  execute_notebooks: force
+  # always what the code in the book produces today. inline: MyST-NB runs the
+  # notebook while it reads it, so the prose's {eval}`glued["name:spec"]`
+  # roles are evaluated in its kernel after the cells above them (the same
+  # roles JupyterLab's jupyterlab-myst fills in; book/_ext/glue_to_eval.py,
+  # book/_ext/inline_order.py)
+  execute_notebooks: inline
   timeout: 300            # seconds per cell
   allow_errors: false     # a cell that raises stops its notebook; myst-nb then
   raise_on_error: false   # logs a warning naming it and its report (not a Sphinx

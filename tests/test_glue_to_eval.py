@@ -69,8 +69,8 @@ def test_conversion_keeps_the_spec_and_the_import():
              _md("x = {glue:text}`a:.3g`, y = {glue}`b`."))
     assert g2e.convert(nb) == 2
     src = ["".join(c["source"]) for c in nb["cells"]]
-    assert src[0] == "from bookstyle import glue as _glue, glued\n"
-    assert src[1] == "from bookstyle import glue, glued\n"
+    assert src[0] == "from bookstyle import glue as _glue, glued" + g2e.NOQA + "\n"
+    assert src[1] == "from bookstyle import glue, glued" + g2e.NOQA + "\n"
     assert src[2] == 'x = {eval}`glued["a:.3g"]`, y = {eval}`glued["b"]`.'
 
 

@@ -593,8 +593,10 @@ def _svg_min_text(path):
     for el in root.iter():
         if el.tag.rsplit("}", 1)[-1] != "text":
             continue
+        # mathtext draws a radical or a big delimiter as a glyph of a STIX "Size" font, scaled
+        # to the formula: a drawing, not text to read (its nominal size may be small)
         own = [size_of(el)] + [size_of(t) for t in el.iter() if t.tag.rsplit("}", 1)[-1] == "tspan"
-                               and (t.text or "").strip()]
+                               and (t.text or "").strip() and "STIXSize" not in t.get("style", "")]
         own = [x for x in own if x > 0]
         if own and "".join(el.itertext()).strip():
             sizes.append(max(own))

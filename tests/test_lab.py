@@ -300,8 +300,10 @@ def _lab_problems(info):
     return bad
 
 
-# the current notebook's scroll box (other tabs have one each)
-_SCROLLER = "jupyterapp.shell.currentWidget.node.querySelector('.jp-WindowedPanel-outer')"
+# the current notebook's scroll box: the first ancestor of its first cell that scrolls
+_SCROLLER = ("(() => { let e = jupyterapp.shell.currentWidget.content.widgets[0].node;"
+             " while (e && !(['auto', 'scroll'].includes(getComputedStyle(e).overflowY)"
+             " && e.scrollHeight > e.clientHeight)) e = e.parentElement; return e; })()")
 
 
 def _shot(dt, session, name, when):

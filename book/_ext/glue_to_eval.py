@@ -51,6 +51,8 @@ sphinx:
     nb_eval_name_regex: '^glued\\["[^"\\\\]+"\\]$'
 """
 
+# glued is read only by the text's {eval} roles, which ruff does not see
+NOQA = "  # noqa: F401 (glued: the text's {eval})"
 ROLE = re.compile(r"\{glue(?::text)?\}`([^`]+)`")
 IMPORT = re.compile(r"^from myst_nb import glue( as (\w+))?[ \t]*$", re.MULTILINE)
 # glue("name", ...), glue('name', ...), glue(f"{x}_err", ...); also a local alias such as _glue(
@@ -279,7 +281,7 @@ def convert(nb):
             new, k = ROLE.subn(lambda m: '{eval}`glued["' + m.group(1).strip() + '"]`', text)
             n += k
         elif cell["cell_type"] == "code":
-            new = IMPORT.sub(lambda m: f"from bookstyle import glue{m.group(1) or ''}, glued", text)
+            new = IMPORT.sub(lambda m: f"from bookstyle import glue{m.group(1) or ''}, glued{NOQA}", text)
         else:
             continue
         if new != text:

@@ -165,9 +165,8 @@ def story_actuator_building(n_stories=6, r=1.0, ts=0.01, gamma=0.99, q_drift=1.0
         Number of stories ``N`` (``2N`` states, ``N`` inputs).
     r : float
         Weight of each squared force, positive.
-    ts, gamma, q_drift, q_velocity, ground_accel_var, noise_floor, sigma0, floor_mass, story_stiffness,
-    base_stiffness, top_stiffness_ratio, damping_ratio : float
-        As in :func:`shear_building`.
+    ts, gamma, q_drift, q_velocity, ground_accel_var, noise_floor, sigma0, floor_mass : float
+        As in :func:`shear_building`, as are story_stiffness, base_stiffness, top_stiffness_ratio, damping_ratio.
 
     Examples
     --------

@@ -12,9 +12,11 @@ through JupyterLab's own model and the rendered cells:
 * no glue placeholder: jupyterlab-myst renders the roles it does not know
   as an error chip; the numbers of the prose come from ``{eval}`` (which the
   kernel fills in when the Markdown cell is run);
-* no visible plumbing: a code cell whose source shows ``glue(``, ``assert``,
-  thread or seed settings is collapsed (``metadata.jupyter.source_hidden``,
-  kept in sync with the book's tags by ``book/_ext/sync_hidden.py``);
+* no visible plumbing: a code cell the page hides (``remove-cell``,
+  ``remove-input``, ``hide-input``...) is collapsed
+  (``metadata.jupyter.source_hidden``, kept in sync with the book's tags by
+  ``book/_ext/sync_hidden.py``), and no open cell glues or sets threads or
+  seeds (an ``assert`` in a cell the page shows is part of its teaching code);
 * no open solution: a solution's text is a collapsed dropdown, and the code
   cells of a solution are collapsed (their source; JupyterLab 4 shows the
   outputs of every cell it runs, whatever ``outputs_hidden`` says, so a
@@ -58,6 +60,7 @@ WIDTH, HEIGHT = 1280, 1000
 
 _PLUMBING = re.compile(
     r"^\s*(glue\(|assert\b|torch\.set_num_threads|np\.random\.seed|torch\.manual_seed)", re.MULTILINE)
+_HIDING_TAGS = {"remove-cell", "hide-cell", "remove-input", "hide-input"}
 _RAW_MYST = [
     (re.compile(r"\{[a-z][\w:-]*\}`"), "raw MyST role"),
     (re.compile(r"^\s*(```+|:::+)\s*\{", re.MULTILINE), "raw directive fence"),
@@ -270,9 +273,14 @@ def _code_problems(c, where, in_solution):
     bad = [f"{where}: raised {e}" for e in c.get("errors", [])]
     if c.get("executionCount") is None:
         bad.append(f"{where}: did not run")
-    if not c["inputHidden"] and _PLUMBING.search(c["source"]) and not in_solution:
-        line = _PLUMBING.search(c["source"]).group(0).strip()
-        bad.append(f"{where}: visible plumbing `{line}` (collapse it: python book/_ext/sync_hidden.py)")
+    # plumbing: a cell the page hides (a hiding tag) that JupyterLab shows open, or any open cell
+    # that glues or seeds; an assert in a cell the page shows is part of the teaching code
+    hidden_on_page = bool(set(c.get("tags", [])) & _HIDING_TAGS)
+    plumbing = _PLUMBING.search(c["source"])
+    if not c["inputHidden"] and not in_solution and (hidden_on_page or (plumbing and not
+                                                                         plumbing.group(0).strip() == "assert")):
+        what = plumbing.group(0).strip() if plumbing else "a cell the page hides"
+        bad.append(f"{where}: visible plumbing `{what}` (collapse it: python book/_ext/sync_hidden.py)")
     if in_solution and not c["inputHidden"]:
         bad.append(f"{where}: a solution's code cell is open (python book/_ext/sync_hidden.py)")
     # JupyterLab shows the outputs of every cell it runs (CodeCell.execute sets

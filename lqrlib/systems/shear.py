@@ -155,9 +155,8 @@ def story_actuator_building(n_stories=6, r=1.0, ts=0.01, gamma=0.99, q_drift=1.0
                             story_stiffness=None, base_stiffness=6.5e8, top_stiffness_ratio=0.5, damping_ratio=0.02):
     """The shear building of :func:`shear_building` with one actuator on every floor (``m = N``), an LQR.
 
-    Input ``u_i`` is a force (100 kN) on floor ``i``, ground floor first; ``R = r I_N``; the other parameters
-    are :func:`shear_building`'s. Well-posed up to ``N = 100`` at least (``n = 200``; the open loop is stable, so
-    ``K = 0`` stabilizes; book/structured_at_scale.ipynb).
+    Input ``u_i`` is a force (100 kN) on floor ``i``, ground floor first; ``R = r I_N``. Well-posed up to ``N = 100``
+    at least (``n = 200``; the open loop is stable, so ``K = 0`` stabilizes; book/structured_at_scale.ipynb).
 
     Parameters
     ----------
@@ -165,8 +164,10 @@ def story_actuator_building(n_stories=6, r=1.0, ts=0.01, gamma=0.99, q_drift=1.0
         Number of stories ``N`` (``2N`` states, ``N`` inputs).
     r : float
         Weight of each squared force, positive.
-    ts, gamma, q_drift, q_velocity, ground_accel_var, noise_floor, sigma0, floor_mass : float
-        As in :func:`shear_building`, as are story_stiffness, base_stiffness, top_stiffness_ratio, damping_ratio.
+    ts, gamma, q_drift, q_velocity, ground_accel_var, noise_floor, sigma0 : float
+        As in :func:`shear_building`.
+    floor_mass, story_stiffness, base_stiffness, top_stiffness_ratio, damping_ratio : float
+        As in :func:`shear_building`.
 
     Examples
     --------

@@ -54,11 +54,11 @@ per pytest process; with ``-n 2`` (pytest-xdist) each worker has its own.
 from __future__ import annotations
 
 import base64
-import json
 import os
 import re
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 import urllib.parse
@@ -68,6 +68,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "book" / "_ext"))
+from chromium import DevTools, find_chromium  # noqa: E402  (book/_ext is on sys.path only from here)
+
 HTML = Path(os.environ.get("LQR_HTML_DIR") or ROOT / "_build" / "html").resolve()
 WIDTHS = (1280, 390)
 HEIGHT = 900
@@ -86,14 +89,6 @@ def _unavailable(msg):
     if IN_CI:
         pytest.fail(f"CI=true and {msg}")
     pytest.skip(msg)
-
-
-def _chromium():
-    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
 
 
 _REDIRECT = re.compile(r'^\s*<meta http-equiv="Refresh" content="0; url=([^"]+)"', re.IGNORECASE)
@@ -319,63 +314,13 @@ def test_static(name):
 # --------------------------------------------------------------------------
 
 
-class DevTools:
-    """A minimal Chrome DevTools protocol client over one websocket (flat sessions)."""
-
-    def __init__(self, url):
-        import websocket
-
-        self._ws_mod = websocket
-        self.ws = websocket.create_connection(url, timeout=PAGE_TIMEOUT, suppress_origin=True)
-        self.next_id = 0
-        self.events = []
-
-    def call(self, method, session=None, **params):
-        self.next_id += 1
-        msg = {"id": self.next_id, "method": method, "params": params}
-        if session:
-            msg["sessionId"] = session
-        self.ws.settimeout(PAGE_TIMEOUT)
-        self.ws.send(json.dumps(msg))
-        while True:
-            reply = json.loads(self.ws.recv())
-            if reply.get("id") == self.next_id:
-                if "error" in reply:
-                    raise RuntimeError(f"{method}: {reply['error']}")
-                return reply.get("result", {})
-            self.events.append(reply)
-
-    def wait_for(self, method, session, timeout=PAGE_TIMEOUT):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            for ev in self.events:
-                if ev.get("method") == method and ev.get("sessionId") == session:
-                    return ev
-            self.ws.settimeout(max(0.1, deadline - time.monotonic()))
-            try:
-                self.events.append(json.loads(self.ws.recv()))
-            except self._ws_mod.WebSocketTimeoutException:
-                break
-        raise TimeoutError(f"no {method} within {timeout} s")
-
-    def evaluate(self, session, expression):
-        res = self.call("Runtime.evaluate", session, expression=expression, awaitPromise=True,
-                        returnByValue=True)
-        if "exceptionDetails" in res:
-            raise RuntimeError(f"page script failed: {res['exceptionDetails']}")
-        return res["result"].get("value")
-
-    def close(self):
-        self.ws.close()
-
-
 @pytest.fixture(scope="session")
 def browser():
     try:
         import websocket  # noqa: F401
     except ImportError:
         _unavailable("websocket-client is not installed (needed to drive Chromium)")
-    exe = _chromium()
+    exe = find_chromium()
     if exe is None:
         _unavailable("no Chromium on this machine (Debian: apt-get install chromium); .ci/run installs it")
     profile = tempfile.mkdtemp(prefix="lqr-chromium-")
@@ -397,7 +342,7 @@ def browser():
             pytest.fail(f"Chromium ({exe}) did not start its DevTools endpoint")
         time.sleep(0.1)
     port, path = port_file.read_text().split()[:2]
-    dt = DevTools(f"ws://127.0.0.1:{port}{path}")
+    dt = DevTools(f"ws://127.0.0.1:{port}{path}", timeout=PAGE_TIMEOUT)
     try:
         yield dt
     finally:
